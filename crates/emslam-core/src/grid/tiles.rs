@@ -1,0 +1,252 @@
+//! Fixed-size tiles of cells held behind `Arc` and copied on write.
+//!
+//! The lattice of tiles is global: tile `(tx, ty)` covers cells
+//! `[tx·64, tx·64+64) × [ty·64, ty·64+64)` in every grid, so the grids of
+//! different particles line up cell for cell (the expected map relies on it), and a
+//! particle that copies another's grid shares every tile until it writes to it.
+//! Tiles that were never written are not allocated at all (they read as unknown).
+
+use std::sync::Arc;
+
+use super::cells::LogOdds;
+
+/// log2 of the tile side in cells.
+pub const TILE_SHIFT: u32 = 6;
+/// Side of a tile in cells.
+pub const TILE_SIDE: i32 = 1 << TILE_SHIFT;
+/// Cells in one tile.
+pub const TILE_CELLS: usize = (TILE_SIDE * TILE_SIDE) as usize;
+const TILE_MASK: i32 = TILE_SIDE - 1;
+
+/// Integer coordinates of a cell on the global lattice (cell `(0, 0)` has its
+/// lower-left corner at the world origin).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct CellIndex {
+    /// Column.
+    pub x: i32,
+    /// Row.
+    pub y: i32,
+}
+
+/// Integer coordinates of a tile on the global tile lattice.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct TileIndex {
+    /// Tile column.
+    pub x: i32,
+    /// Tile row.
+    pub y: i32,
+}
+
+impl CellIndex {
+    /// The tile holding this cell and the cell's offset inside that tile's array.
+    #[inline]
+    pub fn split(self) -> (TileIndex, usize) {
+        (
+            TileIndex {
+                x: self.x >> TILE_SHIFT,
+                y: self.y >> TILE_SHIFT,
+            },
+            (((self.y & TILE_MASK) << TILE_SHIFT) | (self.x & TILE_MASK)) as usize,
+        )
+    }
+}
+
+impl TileIndex {
+    /// The cell at offset `offset` (row-major) of this tile.
+    #[inline]
+    pub fn cell(self, offset: usize) -> CellIndex {
+        let o = offset as i32;
+        CellIndex {
+            x: (self.x << TILE_SHIFT) | (o & TILE_MASK),
+            y: (self.y << TILE_SHIFT) | (o >> TILE_SHIFT),
+        }
+    }
+}
+
+/// A square block of `TILE_SIDE × TILE_SIDE` cells, row-major.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Tile {
+    /// The cells, row-major (`offset = row · TILE_SIDE + column`).
+    pub cells: [LogOdds; TILE_CELLS],
+}
+
+impl Tile {
+    /// A tile of unknown cells.
+    pub fn unknown() -> Self {
+        Tile {
+            cells: [0; TILE_CELLS],
+        }
+    }
+}
+
+impl std::fmt::Debug for Tile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let known = self.cells.iter().filter(|&&c| c != 0).count();
+        write!(f, "Tile {{ known cells: {known} }}")
+    }
+}
+
+/// A growable rectangle of tile slots; empty slots are unknown tiles.
+#[derive(Clone, Debug, Default)]
+pub struct TileStore {
+    origin: TileIndex,
+    width: i32,
+    height: i32,
+    slots: Vec<Option<Arc<Tile>>>,
+}
+
+impl TileStore {
+    #[inline]
+    fn slot_of(&self, t: TileIndex) -> Option<usize> {
+        let dx = t.x.wrapping_sub(self.origin.x);
+        let dy = t.y.wrapping_sub(self.origin.y);
+        if (dx as u32) < self.width as u32 && (dy as u32) < self.height as u32 {
+            Some((dy * self.width + dx) as usize)
+        } else {
+            None
+        }
+    }
+
+    /// The tile at `t`, if it was ever written.
+    #[inline]
+    pub fn get(&self, t: TileIndex) -> Option<&Arc<Tile>> {
+        self.slot_of(t).and_then(|s| self.slots[s].as_ref())
+    }
+
+    /// Value of one cell (0 = unknown).
+    #[inline]
+    pub fn cell(&self, c: CellIndex) -> LogOdds {
+        let (t, o) = c.split();
+        match self.get(t) {
+            Some(tile) => tile.cells[o],
+            None => 0,
+        }
+    }
+
+    /// Grows the slot rectangle so that it covers tiles `min..=max`.
+    /// Grows by at least half again in each direction it extends, so a robot that
+    /// explores steadily pays for O(log n) reallocations of the (small) slot array.
+    pub fn reserve(&mut self, min: TileIndex, max: TileIndex) {
+        if self.width > 0 && self.slot_of(min).is_some() && self.slot_of(max).is_some() {
+            return;
+        }
+        let (mut x0, mut y0, mut x1, mut y1) = if self.width == 0 {
+            (min.x, min.y, max.x + 1, max.y + 1)
+        } else {
+            (
+                self.origin.x.min(min.x),
+                self.origin.y.min(min.y),
+                (self.origin.x + self.width).max(max.x + 1),
+                (self.origin.y + self.height).max(max.y + 1),
+            )
+        };
+        if self.width > 0 {
+            let grow_x = (self.width / 2).max(2);
+            let grow_y = (self.height / 2).max(2);
+            if x0 < self.origin.x {
+                x0 = x0.min(self.origin.x - grow_x);
+            }
+            if y0 < self.origin.y {
+                y0 = y0.min(self.origin.y - grow_y);
+            }
+            if x1 > self.origin.x + self.width {
+                x1 = x1.max(self.origin.x + self.width + grow_x);
+            }
+            if y1 > self.origin.y + self.height {
+                y1 = y1.max(self.origin.y + self.height + grow_y);
+            }
+        }
+        let (w, h) = (x1 - x0, y1 - y0);
+        let mut slots = vec![None; (w * h) as usize];
+        for ty in 0..self.height {
+            for tx in 0..self.width {
+                let old = (ty * self.width + tx) as usize;
+                let new = ((ty + self.origin.y - y0) * w + (tx + self.origin.x - x0)) as usize;
+                slots[new] = self.slots[old].take();
+            }
+        }
+        self.origin = TileIndex { x: x0, y: y0 };
+        self.width = w;
+        self.height = h;
+        self.slots = slots;
+    }
+
+    /// The tile at `t` for writing: allocated if unknown, copied if shared.
+    /// The slot rectangle must already cover `t` ([`TileStore::reserve`]).
+    ///
+    /// # Panics
+    /// If `t` is outside the reserved rectangle (a bug in the caller, not bad data).
+    #[inline]
+    pub fn get_mut(&mut self, t: TileIndex) -> &mut Tile {
+        let s = self
+            .slot_of(t)
+            .expect("TileStore::get_mut outside the reserved rectangle");
+        Arc::make_mut(self.slots[s].get_or_insert_with(|| Arc::new(Tile::unknown())))
+    }
+
+    /// Every allocated tile with its index, in row-major slot order.
+    pub fn iter(&self) -> impl Iterator<Item = (TileIndex, &Arc<Tile>)> + '_ {
+        self.slots.iter().enumerate().filter_map(move |(s, t)| {
+            t.as_ref().map(|t| {
+                let s = s as i32;
+                (
+                    TileIndex {
+                        x: self.origin.x + s % self.width,
+                        y: self.origin.y + s / self.width,
+                    },
+                    t,
+                )
+            })
+        })
+    }
+
+    /// Number of allocated tiles.
+    pub fn allocated(&self) -> usize {
+        self.slots.iter().filter(|t| t.is_some()).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_and_rebuild_cells_including_negative() {
+        for (x, y) in [(0, 0), (63, 63), (64, 0), (-1, -1), (-64, -65), (1000, -3)] {
+            let c = CellIndex { x, y };
+            let (t, o) = c.split();
+            assert_eq!(t.cell(o), c);
+        }
+    }
+
+    #[test]
+    fn reserve_keeps_tiles_in_place() {
+        let mut s = TileStore::default();
+        let a = TileIndex { x: 0, y: 0 };
+        s.reserve(a, a);
+        s.get_mut(a).cells[5] = 7;
+        let far = TileIndex { x: -10, y: 12 };
+        s.reserve(far, far);
+        s.get_mut(far).cells[0] = -3;
+        assert_eq!(s.get(a).map(|t| t.cells[5]), Some(7));
+        assert_eq!(s.get(far).map(|t| t.cells[0]), Some(-3));
+        assert_eq!(s.allocated(), 2);
+        let seen: Vec<_> = s.iter().map(|(t, _)| t).collect();
+        assert!(seen.contains(&a) && seen.contains(&far));
+    }
+
+    #[test]
+    fn writes_copy_shared_tiles_only() {
+        let mut a = TileStore::default();
+        let t0 = TileIndex { x: 0, y: 0 };
+        let t1 = TileIndex { x: 1, y: 0 };
+        a.reserve(t0, t1);
+        a.get_mut(t0).cells[0] = 1;
+        a.get_mut(t1).cells[0] = 1;
+        let mut b = a.clone();
+        b.get_mut(t1).cells[0] = 9;
+        assert!(Arc::ptr_eq(a.get(t0).unwrap(), b.get(t0).unwrap()));
+        assert!(!Arc::ptr_eq(a.get(t1).unwrap(), b.get(t1).unwrap()));
+        assert_eq!(a.get(t1).unwrap().cells[0], 1);
+    }
+}

@@ -1,0 +1,17 @@
+//! # emslam-core
+//!
+//! The mathematical core of emslam, with no I/O: SE(2) poses ([`Pose2`]),
+//! laser scans ([`LaserScan`]), log-odds occupancy grids stored in copy-on-write
+//! tiles ([`grid`]), and the information measures of Blanco et al. (2008).
+//!
+//! Everything above this crate (the particle filter, the simulator, the readers and
+//! writers, the command line) builds on these types.
+#![warn(missing_docs)]
+
+pub mod grid;
+pub mod pose;
+pub mod scan;
+
+pub use grid::OccupancyGrid;
+pub use pose::{Pose2, normalize_angle};
+pub use scan::LaserScan;

@@ -1,0 +1,4 @@
+//! Integration tests of emslam-core, mirroring `src/`.
+#![allow(missing_docs)]
+
+mod grid_sharing;

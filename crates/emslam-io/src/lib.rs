@@ -1,0 +1,1 @@
+//! Readers and writers (placeholder until the io work lands).

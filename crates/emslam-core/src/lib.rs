@@ -9,9 +9,11 @@
 #![warn(missing_docs)]
 
 pub mod grid;
+pub mod motion;
 pub mod pose;
 pub mod scan;
 
 pub use grid::OccupancyGrid;
+pub use motion::OdometryNoise;
 pub use pose::{Pose2, normalize_angle};
 pub use scan::LaserScan;

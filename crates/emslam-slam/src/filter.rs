@@ -1,0 +1,278 @@
+//! The Rao–Blackwellized particle filter: each particle is a path hypothesis
+//! (a node of the shared trajectory tree) with the map built along it.
+//!
+//! An update (triggered by travel since the last one) runs, for every particle in
+//! parallel: sample the odometry increment from the motion model, scan-match the
+//! new scan against the particle's own map from there (the improved proposal: the
+//! particle moves to the optimum), and weight it by the scan's likelihood at that
+//! pose. Weights are normalised in log space; when N_eff/M falls below the
+//! threshold, systematic resampling clones particles (sharing map tiles and
+//! history). Finally every particle fuses the scan into its map, copying only the
+//! tiles it touches.
+//!
+//! Every random draw comes from a generator seeded by (seed, update, particle
+//! index) or (seed, update) for the resampling offset, so results are identical
+//! whatever the number of threads.
+
+use std::sync::Arc;
+
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use rayon::prelude::*;
+
+use emslam_core::grid::insert::BeamModel;
+use emslam_core::{LaserScan, OccupancyGrid, OdometryNoise, Pose2};
+
+use crate::SlamError;
+use crate::config::RbpfConfig;
+use crate::matcher::{PreparedScan, ScanMatcher};
+use crate::resample::{effective_sample_size, normalize_log_weights, systematic_resample};
+use crate::trajectory::TrajectoryNode;
+
+/// One path-and-map hypothesis.
+#[derive(Clone, Debug)]
+pub struct Particle {
+    /// Current corrected robot pose.
+    pub world_from_robot: Pose2,
+    /// Log of the normalised importance weight.
+    pub log_weight: f64,
+    /// Sum of the tempered log-likelihoods of every update of this path (kept
+    /// through resampling): how GMapping picks the best particle.
+    pub path_log_likelihood: f64,
+    /// The map built along this particle's path.
+    pub grid: OccupancyGrid,
+    /// Newest node of this particle's path.
+    pub node: Arc<TrajectoryNode>,
+}
+
+/// What one call to [`Rbpf::process`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport {
+    /// Index of the filter update this scan triggered, if it did.
+    pub update: Option<usize>,
+    /// Whether the particles were resampled.
+    pub resampled: bool,
+    /// Effective sample size after weighting (before resampling).
+    pub n_eff: f64,
+    /// Scan-matcher score evaluations spent, all particles.
+    pub evaluations: u64,
+    /// Particles whose match was rejected (score below the minimum).
+    pub rejected_matches: usize,
+}
+
+/// The filter.
+#[derive(Debug)]
+pub struct Rbpf {
+    config: RbpfConfig,
+    noise: OdometryNoise,
+    beam_model: BeamModel,
+    matcher: ScanMatcher,
+    particles: Vec<Particle>,
+    /// Odometry pose (robot) at each update, indexed by update.
+    update_odometry: Vec<Pose2>,
+    resamplings: usize,
+}
+
+/// SplitMix64: turns structured seeds into well-spread generator seeds.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn stream(seed: u64, update: usize, particle: u64) -> Xoshiro256PlusPlus {
+    Xoshiro256PlusPlus::seed_from_u64(mix(mix(mix(seed) ^ update as u64) ^ particle))
+}
+
+impl Rbpf {
+    /// A filter with no scan processed yet.
+    pub fn new(config: RbpfConfig) -> Result<Self, SlamError> {
+        config.validate()?;
+        Ok(Rbpf {
+            noise: config.motion.noise(),
+            beam_model: config.grid.beam_model(),
+            matcher: ScanMatcher::new(&config.matcher),
+            particles: Vec::new(),
+            update_odometry: Vec::new(),
+            resamplings: 0,
+            config,
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &RbpfConfig {
+        &self.config
+    }
+
+    /// The particles (empty before the first scan).
+    pub fn particles(&self) -> &[Particle] {
+        &self.particles
+    }
+
+    /// Normalised weights of the particles.
+    pub fn weights(&self) -> Vec<f64> {
+        self.particles.iter().map(|p| p.log_weight.exp()).collect()
+    }
+
+    /// Filter updates so far (the first scan is update 0).
+    pub fn updates(&self) -> usize {
+        self.update_odometry.len()
+    }
+
+    /// Resamplings so far.
+    pub fn resamplings(&self) -> usize {
+        self.resamplings
+    }
+
+    /// Odometry pose of the robot at each update.
+    pub fn update_odometry(&self) -> &[Pose2] {
+        &self.update_odometry
+    }
+
+    /// Index of the most likely particle: the best path log-likelihood (ties: the
+    /// lower index).
+    pub fn best_index(&self) -> usize {
+        let mut best = 0;
+        for (i, p) in self.particles.iter().enumerate() {
+            if p.path_log_likelihood > self.particles[best].path_log_likelihood {
+                best = i;
+            }
+        }
+        best
+    }
+
+    /// The most likely particle, if any scan was processed.
+    pub fn best(&self) -> Option<&Particle> {
+        self.particles.get(self.best_index())
+    }
+
+    /// Corrected pose of the robot at a scan that did not trigger an update: the
+    /// best particle's pose at the last update, moved by the odometry since then.
+    pub fn pose_between_updates(
+        path: &[(usize, Pose2)],
+        update_odometry: &[Pose2],
+        last_update: usize,
+        odom_from_robot: &Pose2,
+    ) -> Pose2 {
+        let corrected = path[last_update].1;
+        corrected * update_odometry[last_update].between(odom_from_robot)
+    }
+
+    /// Feeds one scan with the odometry pose at which it was taken.
+    pub fn process(
+        &mut self,
+        odom_from_robot: Pose2,
+        robot_from_laser: Pose2,
+        scan: &LaserScan,
+    ) -> StepReport {
+        let mut report = StepReport {
+            update: None,
+            resampled: false,
+            n_eff: self.particles.len() as f64,
+            evaluations: 0,
+            rejected_matches: 0,
+        };
+        let Some(last_odom) = self.update_odometry.last().copied() else {
+            self.initialize(odom_from_robot, robot_from_laser, scan);
+            report.update = Some(0);
+            report.n_eff = self.particles.len() as f64;
+            return report;
+        };
+        let delta = last_odom.between(&odom_from_robot);
+        if delta.translation_norm() < self.config.update.linear
+            && delta.theta.abs() < self.config.update.angular
+        {
+            return report;
+        }
+        let update = self.update_odometry.len();
+        self.update_odometry.push(odom_from_robot);
+        report.update = Some(update);
+
+        let prepared = PreparedScan::new(scan, &self.config.matcher);
+        let (seed, noise, matcher) = (self.config.seed, self.noise, &self.matcher);
+        let (minimum_score, temperature) = (
+            self.config.matcher.minimum_score,
+            self.config.matcher.likelihood_temperature,
+        );
+        let outcomes: Vec<(u32, bool)> = self
+            .particles
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut rng = stream(seed, update, i as u64);
+                let predicted = p.world_from_robot * noise.sample(&delta, &mut rng);
+                let (pose, evaluations, rejected) = if prepared.is_empty() {
+                    (predicted, 0, true)
+                } else {
+                    let m = matcher.optimize(&p.grid, predicted, &robot_from_laser, &prepared);
+                    if m.score >= minimum_score {
+                        (m.world_from_robot, m.evaluations, false)
+                    } else {
+                        (predicted, m.evaluations, true)
+                    }
+                };
+                let ll = matcher.log_likelihood(&p.grid, &pose, &robot_from_laser, &prepared)
+                    / temperature;
+                p.world_from_robot = pose;
+                p.log_weight += ll;
+                p.path_log_likelihood += ll;
+                p.node = TrajectoryNode::child_of(Some(p.node.clone()), pose, update);
+                (evaluations, rejected)
+            })
+            .collect();
+        report.evaluations = outcomes.iter().map(|o| o.0 as u64).sum();
+        report.rejected_matches = outcomes.iter().filter(|o| o.1).count();
+
+        let mut log_weights: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
+        let weights = normalize_log_weights(&mut log_weights);
+        for (p, l) in self.particles.iter_mut().zip(&log_weights) {
+            p.log_weight = *l;
+        }
+        report.n_eff = effective_sample_size(&weights);
+        let m = self.particles.len();
+        if report.n_eff < self.config.resampling.threshold * m as f64 {
+            let u0: f64 = stream(seed, update, u64::MAX).random();
+            let indices = systematic_resample(&weights, m, u0);
+            let uniform = -(m as f64).ln();
+            self.particles = indices
+                .iter()
+                .map(|&i| {
+                    let mut p = self.particles[i].clone();
+                    p.log_weight = uniform;
+                    p
+                })
+                .collect();
+            self.resamplings += 1;
+            report.resampled = true;
+        }
+
+        let model = &self.beam_model;
+        self.particles.par_iter_mut().for_each(|p| {
+            p.grid
+                .insert_scan(&(p.world_from_robot * robot_from_laser), scan, model);
+        });
+        report
+    }
+
+    fn initialize(&mut self, odom_from_robot: Pose2, robot_from_laser: Pose2, scan: &LaserScan) {
+        // The world frame is the odometry frame at the first scan, so maps and
+        // raw odometry can be overlaid.
+        let world_from_robot = odom_from_robot;
+        let mut grid = OccupancyGrid::new(self.config.grid.resolution);
+        grid.insert_scan(&(world_from_robot * robot_from_laser), scan, &self.beam_model);
+        let root = TrajectoryNode::child_of(None, world_from_robot, 0);
+        let m = self.config.particles;
+        let uniform = -(m as f64).ln();
+        self.particles = (0..m)
+            .map(|_| Particle {
+                world_from_robot,
+                log_weight: uniform,
+                path_log_likelihood: 0.0,
+                grid: grid.clone(),
+                node: root.clone(),
+            })
+            .collect();
+        self.update_odometry.push(odom_from_robot);
+    }
+}

@@ -1,0 +1,286 @@
+//! The scan matcher of the improved proposal (Grisetti et al. 2007), in the style
+//! of GMapping's: a hill climber over (x, y, θ) on a windowed likelihood field of
+//! the particle's own map ([`emslam_core::grid::likelihood`]).
+//!
+//! The climber tries six moves (±x, ±y, ±θ) at the current step, takes the best
+//! improvement, and halves the steps when nothing improves, `refinements` times.
+//! Because the window score is continuous in the pose, the final pose is found
+//! below the cell size. The same field, with a wider Gaussian and a floor for beams
+//! that match nothing, gives the observation log-likelihood that weights particles.
+
+use emslam_core::grid::likelihood::HitQuery;
+use emslam_core::{LaserScan, OccupancyGrid, Pose2};
+
+use crate::config::MatcherConfig;
+
+/// A scan reduced to what matching needs: end points and bearings in the laser
+/// frame, for the beams that returned within the matcher's range.
+#[derive(Clone, Debug, Default)]
+pub struct PreparedScan {
+    /// End points in the laser frame, metres.
+    points_in_laser: Vec<[f64; 2]>,
+    /// Unit bearing of each end point in the laser frame.
+    bearings_in_laser: Vec<[f64; 2]>,
+    /// Every `beam_skip`-th point is matched; all are used for the likelihood.
+    beam_skip: usize,
+}
+
+impl PreparedScan {
+    /// Keeps the returns of `scan` within `config.max_range`.
+    pub fn new(scan: &LaserScan, config: &MatcherConfig) -> Self {
+        let mut p = PreparedScan {
+            beam_skip: config.beam_skip.max(1),
+            ..Default::default()
+        };
+        for (bearing, r) in scan.beams() {
+            if scan.is_return(r) && (r as f64) <= config.max_range {
+                let (s, c) = bearing.sin_cos();
+                p.points_in_laser.push([r as f64 * c, r as f64 * s]);
+                p.bearings_in_laser.push([c, s]);
+            }
+        }
+        p
+    }
+
+    /// Number of usable returns.
+    pub fn len(&self) -> usize {
+        self.points_in_laser.len()
+    }
+
+    /// True when the scan has no usable return.
+    pub fn is_empty(&self) -> bool {
+        self.points_in_laser.is_empty()
+    }
+}
+
+/// The matcher: configuration plus the lookups derived from it.
+#[derive(Clone, Debug)]
+pub struct ScanMatcher {
+    config: MatcherConfig,
+    query: HitQuery,
+}
+
+/// Result of matching one scan against one map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MatchResult {
+    /// The best robot pose found.
+    pub world_from_robot: Pose2,
+    /// Matching score at that pose (≈ number of well-matched beams).
+    pub score: f64,
+    /// Score evaluations spent.
+    pub evaluations: u32,
+}
+
+impl ScanMatcher {
+    /// A matcher for `config`.
+    pub fn new(config: &MatcherConfig) -> Self {
+        ScanMatcher {
+            config: config.clone(),
+            query: HitQuery {
+                window: config.window,
+                // p ≥ 0.6 counts as occupied, p ≤ 0.45 in front counts as free.
+                occupied_at: 8,
+                free_at: -4,
+            },
+        }
+    }
+
+    /// Calls `f(d²)` for every point considered (every `step`-th), with `None`
+    /// for points that match nothing in the window.
+    #[inline]
+    fn for_each_match(
+        &self,
+        grid: &OccupancyGrid,
+        world_from_laser: &Pose2,
+        scan: &PreparedScan,
+        step: usize,
+        mut f: impl FnMut(Option<f64>),
+    ) {
+        let (s, c) = world_from_laser.theta.sin_cos();
+        for (p, b) in scan
+            .points_in_laser
+            .iter()
+            .zip(&scan.bearings_in_laser)
+            .step_by(step)
+        {
+            let end = [
+                world_from_laser.x + c * p[0] - s * p[1],
+                world_from_laser.y + s * p[0] + c * p[1],
+            ];
+            let toward_sensor = [-(c * b[0] - s * b[1]), -(s * b[0] + c * b[1])];
+            f(grid.nearest_hit_sq(end, toward_sensor, &self.query));
+        }
+    }
+
+    /// The matching score of a robot pose.
+    pub fn score(
+        &self,
+        grid: &OccupancyGrid,
+        world_from_robot: &Pose2,
+        robot_from_laser: &Pose2,
+        scan: &PreparedScan,
+    ) -> f64 {
+        let inv = -0.5 / (self.config.score_sigma * self.config.score_sigma);
+        let mut total = 0.0;
+        self.for_each_match(
+            grid,
+            &(*world_from_robot * *robot_from_laser),
+            scan,
+            scan.beam_skip,
+            |d2| {
+                if let Some(d2) = d2 {
+                    total += (d2 * inv).exp();
+                }
+            },
+        );
+        total
+    }
+
+    /// Log-likelihood (nats, before tempering) of the scan from a robot pose:
+    /// Σ −d²/2σ² over all usable beams, with d capped at the window's reach.
+    pub fn log_likelihood(
+        &self,
+        grid: &OccupancyGrid,
+        world_from_robot: &Pose2,
+        robot_from_laser: &Pose2,
+        scan: &PreparedScan,
+    ) -> f64 {
+        let sigma = self.config.likelihood_sigma;
+        let reach = (self.config.window as f64 + 1.0) * grid.resolution();
+        let cap = reach * reach;
+        let inv = -0.5 / (sigma * sigma);
+        let mut total = 0.0;
+        self.for_each_match(
+            grid,
+            &(*world_from_robot * *robot_from_laser),
+            scan,
+            1,
+            |d2| total += d2.unwrap_or(cap).min(cap) * inv,
+        );
+        total
+    }
+
+    /// Hill-climbs from `initial` to the best-scoring robot pose.
+    pub fn optimize(
+        &self,
+        grid: &OccupancyGrid,
+        initial: Pose2,
+        robot_from_laser: &Pose2,
+        scan: &PreparedScan,
+    ) -> MatchResult {
+        let mut current = initial;
+        let mut current_score = self.score(grid, &current, robot_from_laser, scan);
+        let mut evaluations = 1;
+        let (mut dl, mut da) = (self.config.linear_step, self.config.angular_step);
+        let mut refinements = 0;
+        // A bound on iterations keeps a pathological map from spinning the climber.
+        for _ in 0..200 {
+            let mut best = current;
+            let mut best_score = current_score;
+            for (dx, dy, dt) in [
+                (dl, 0.0, 0.0),
+                (-dl, 0.0, 0.0),
+                (0.0, dl, 0.0),
+                (0.0, -dl, 0.0),
+                (0.0, 0.0, da),
+                (0.0, 0.0, -da),
+            ] {
+                let candidate = Pose2::new(current.x + dx, current.y + dy, current.theta + dt);
+                let s = self.score(grid, &candidate, robot_from_laser, scan);
+                evaluations += 1;
+                if s > best_score {
+                    best_score = s;
+                    best = candidate;
+                }
+            }
+            if best_score > current_score {
+                current = best;
+                current_score = best_score;
+            } else {
+                refinements += 1;
+                if refinements > self.config.refinements {
+                    break;
+                }
+                dl *= 0.5;
+                da *= 0.5;
+            }
+        }
+        MatchResult {
+            world_from_robot: current,
+            score: current_score,
+            evaluations,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use emslam_core::grid::insert::BeamModel;
+
+    /// A 10 m × 6 m rectangular room with a pillar, scanned from `pose`.
+    fn room_scan(world_from_laser: &Pose2) -> LaserScan {
+        let n = 361;
+        let mut ranges = Vec::with_capacity(n);
+        for i in 0..n {
+            let b = -std::f64::consts::PI + i as f64 * std::f64::consts::TAU / n as f64;
+            let a = world_from_laser.theta + b;
+            let (dx, dy) = (a.cos(), a.sin());
+            let (ox, oy) = (world_from_laser.x, world_from_laser.y);
+            let mut best = f64::INFINITY;
+            for (t, ok) in [
+                ((5.0 - ox) / dx, dx > 0.0),
+                ((-5.0 - ox) / dx, dx < 0.0),
+                ((3.0 - oy) / dy, dy > 0.0),
+                ((-3.0 - oy) / dy, dy < 0.0),
+            ] {
+                if ok && t > 0.0 {
+                    best = best.min(t);
+                }
+            }
+            // Pillar: circle of radius 0.4 at (2, 1).
+            let (cx, cy) = (ox - 2.0, oy - 1.0);
+            let bq = cx * dx + cy * dy;
+            let disc = bq * bq - (cx * cx + cy * cy - 0.16);
+            if disc >= 0.0 {
+                let t = -bq - disc.sqrt();
+                if t > 0.0 {
+                    best = best.min(t);
+                }
+            }
+            ranges.push(best as f32);
+        }
+        LaserScan {
+            angle_start: -std::f64::consts::PI,
+            angle_step: std::f64::consts::TAU / n as f64,
+            ranges,
+            no_return_range: 80.0,
+        }
+    }
+
+    #[test]
+    fn recovers_a_perturbed_pose() {
+        let mut grid = OccupancyGrid::new(0.05);
+        let model = BeamModel::default();
+        let truth = Pose2::new(0.3, -0.2, 0.1);
+        for _ in 0..3 {
+            grid.insert_scan(&truth, &room_scan(&truth), &model);
+        }
+        let config = MatcherConfig::default();
+        let matcher = ScanMatcher::new(&config);
+        let moved = Pose2::new(-1.0, 0.5, -0.3);
+        let scan = PreparedScan::new(&room_scan(&moved), &config);
+        let guess = Pose2::new(-1.06, 0.54, -0.33);
+        let r = matcher.optimize(&grid, guess, &Pose2::IDENTITY, &scan);
+        assert!(
+            (r.world_from_robot.x - moved.x).abs() < 0.02
+                && (r.world_from_robot.y - moved.y).abs() < 0.02
+                && (r.world_from_robot.theta - moved.theta).abs() < 0.01,
+            "{:?}",
+            r
+        );
+        let at_truth = matcher.log_likelihood(&grid, &moved, &Pose2::IDENTITY, &scan);
+        let off = matcher.log_likelihood(&grid, &guess, &Pose2::IDENTITY, &scan);
+        assert!(at_truth > off);
+    }
+}

@@ -8,12 +8,17 @@
 //! writers, the command line) builds on these types.
 #![warn(missing_docs)]
 
+pub mod expected;
+pub mod gaussian;
 pub mod grid;
+pub mod information;
 pub mod motion;
 pub mod pose;
 pub mod scan;
 
+pub use expected::{ExpectedMap, expected_map};
 pub use grid::OccupancyGrid;
+pub use information::{EntropyRegion, GridInformation, grid_information};
 pub use motion::OdometryNoise;
 pub use pose::{Pose2, normalize_angle};
 pub use scan::LaserScan;

@@ -2,3 +2,4 @@
 #![allow(missing_docs)]
 
 mod grid_sharing;
+mod information;

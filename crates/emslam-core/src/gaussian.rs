@@ -1,0 +1,279 @@
+//! Gaussian summaries of particle clouds: weighted fits, differential entropy (eq. 12
+//! of Blanco et al. 2008) and confidence-ellipse areas.
+//!
+//! These are the path-side terms that the paper compares the expected-map measures
+//! with: the joint path–map entropy (eq. 11) approximates the path entropy by fitting
+//! a Gaussian to the particle poses at each step and taking its entropy
+//! `½ ln((2πe)^d |Σ|)` nats. After a loop closure the particles collapse onto one
+//! hypothesis, `|Σ| → 0` and that entropy goes to −∞; the paper suggests a floor on
+//! the standard deviation (1 mm gives −10.98 nats in 2-D). Here the floor is an
+//! explicit parameter ([`DEFAULT_MIN_STD_DEV`]), applied to each principal axis.
+//!
+//! Fits are maximum-likelihood (weights normalised to 1, no "unbiased" correction):
+//! particle weights describe the distribution itself, they are not a sample of it.
+//! Headings are averaged on the circle (weighted circular mean) and their deviations
+//! are wrapped into `(−π, π]` around that mean, so a cloud straddling ±π is fitted
+//! correctly.
+
+use std::f64::consts::{E, PI, TAU};
+
+use crate::expected::{WeightError, normalized_weights};
+use crate::pose::{Pose2, normalize_angle};
+
+/// Default floor on each principal standard deviation: 1 mm (and 1 mrad for a
+/// heading axis), the value the paper quotes in section 5.1.2.
+pub const DEFAULT_MIN_STD_DEV: f64 = 1e-3;
+
+/// Squared Mahalanobis radius of the 2-D ellipse holding 99.7 % of a Gaussian's mass:
+/// the chi-square quantile with 2 degrees of freedom, `−2 ln(0.003) ≈ 11.62`.
+///
+/// The paper speaks of a "3σ (99.7 %)" area. In 2-D those disagree: the ellipse of
+/// radius 3σ (`k² = 9`) holds only `1 − e^{−4.5} ≈ 98.9 %`. We keep the probability
+/// (99.7 %), which is what the area is meant to say, and thus `k ≈ 3.41`.
+pub const CHI2_2DOF_997: f64 = 11.618_285_980_628_054;
+
+/// Chi-square quantile with 2 degrees of freedom, `−2 ln(1 − probability)`: the
+/// squared Mahalanobis radius of the ellipse holding `probability` of a 2-D Gaussian.
+pub fn chi2_2dof_quantile(probability: f64) -> f64 {
+    -2.0 * (1.0 - probability).ln()
+}
+
+/// Differential entropy of a `dim`-dimensional Gaussian with covariance determinant
+/// `det_cov`, nats (eq. 12), without any floor: `−∞` for a singular covariance.
+pub fn gaussian_entropy_from_det(dim: usize, det_cov: f64) -> f64 {
+    0.5 * (dim as f64 * (TAU * E).ln() + det_cov.ln())
+}
+
+/// Eigenvalues of a symmetric 2×2 matrix (the mean of the off-diagonal entries is
+/// used), largest first.
+pub fn symmetric_eigenvalues_2d(m: &[[f64; 2]; 2]) -> [f64; 2] {
+    let b = 0.5 * (m[0][1] + m[1][0]);
+    let mean = 0.5 * (m[0][0] + m[1][1]);
+    let half_diff = 0.5 * (m[0][0] - m[1][1]);
+    let r = half_diff.hypot(b);
+    [mean + r, mean - r]
+}
+
+/// Eigenvalues of a symmetric 3×3 matrix (off-diagonal pairs averaged), largest
+/// first, by the closed-form trigonometric method (Smith 1961).
+pub fn symmetric_eigenvalues_3d(m: &[[f64; 3]; 3]) -> [f64; 3] {
+    let a01 = 0.5 * (m[0][1] + m[1][0]);
+    let a02 = 0.5 * (m[0][2] + m[2][0]);
+    let a12 = 0.5 * (m[1][2] + m[2][1]);
+    let off = a01 * a01 + a02 * a02 + a12 * a12;
+    let (a00, a11, a22) = (m[0][0], m[1][1], m[2][2]);
+    if off == 0.0 {
+        let mut d = [a00, a11, a22];
+        d.sort_by(|x, y| y.total_cmp(x));
+        return d;
+    }
+    let q = (a00 + a11 + a22) / 3.0;
+    let p2 = (a00 - q).powi(2) + (a11 - q).powi(2) + (a22 - q).powi(2) + 2.0 * off;
+    let p = (p2 / 6.0).sqrt();
+    // B = (A − qI) / p; r = det(B) / 2 lies in [−1, 1] up to rounding.
+    let (b00, b11, b22) = ((a00 - q) / p, (a11 - q) / p, (a22 - q) / p);
+    let (b01, b02, b12) = (a01 / p, a02 / p, a12 / p);
+    let det_b = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
+        + b02 * (b01 * b12 - b11 * b02);
+    let phi = (0.5 * det_b).clamp(-1.0, 1.0).acos() / 3.0;
+    let e1 = q + 2.0 * p * phi.cos();
+    let e3 = q + 2.0 * p * (phi + TAU / 3.0).cos();
+    [e1, 3.0 * q - e1 - e3, e3]
+}
+
+/// Entropy (nats) of a Gaussian with the given principal variances, each raised to at
+/// least `min_std_dev²`.
+fn floored_entropy(eigenvalues: &[f64], min_std_dev: f64) -> f64 {
+    let floor = min_std_dev * min_std_dev;
+    let log_det: f64 = eigenvalues.iter().map(|&l| l.max(floor).ln()).sum();
+    0.5 * (eigenvalues.len() as f64 * (TAU * E).ln() + log_det)
+}
+
+/// Entropy of a 2-D Gaussian, nats (eq. 12), with every principal standard deviation
+/// raised to at least `min_std_dev` (same units as the covariance's square root;
+/// [`DEFAULT_MIN_STD_DEV`] = 1 mm for metres) so a collapsed cloud stays finite.
+/// Pass `0.0` for no floor.
+///
+/// # Example
+/// ```
+/// use emslam_core::gaussian::{DEFAULT_MIN_STD_DEV, gaussian_entropy_2d};
+/// let one_mm = [[1e-6, 0.0], [0.0, 1e-6]];
+/// assert!((gaussian_entropy_2d(&one_mm, DEFAULT_MIN_STD_DEV) + 10.98).abs() < 0.01);
+/// let collapsed = [[0.0; 2]; 2];
+/// assert_eq!(gaussian_entropy_2d(&collapsed, DEFAULT_MIN_STD_DEV),
+///            gaussian_entropy_2d(&one_mm, DEFAULT_MIN_STD_DEV));
+/// ```
+pub fn gaussian_entropy_2d(cov: &[[f64; 2]; 2], min_std_dev: f64) -> f64 {
+    floored_entropy(&symmetric_eigenvalues_2d(cov), min_std_dev)
+}
+
+/// Entropy of a 3-D Gaussian (e.g. a pose x, y, θ), nats (eq. 12), with every
+/// principal standard deviation raised to at least `min_std_dev`. With mixed units
+/// (metres and radians) the one floor applies to both: 1e-3 is 1 mm and 1 mrad.
+pub fn gaussian_entropy_3d(cov: &[[f64; 3]; 3], min_std_dev: f64) -> f64 {
+    floored_entropy(&symmetric_eigenvalues_3d(cov), min_std_dev)
+}
+
+/// Determinant of a 2×2 matrix.
+pub fn det_2d(m: &[[f64; 2]; 2]) -> f64 {
+    m[0][0] * m[1][1] - m[0][1] * m[1][0]
+}
+
+/// Area of the ellipse `{x : xᵀ Σ⁻¹ x ≤ k²}`, `π k² √|Σ|` (units of the covariance,
+/// e.g. m²). A singular covariance gives 0.
+pub fn ellipse_area(cov: &[[f64; 2]; 2], k_squared: f64) -> f64 {
+    PI * k_squared * det_2d(cov).max(0.0).sqrt()
+}
+
+/// Area of the ellipse holding 99.7 % of a 2-D Gaussian ([`CHI2_2DOF_997`]): the
+/// paper's "3σ (99.7 %)" area.
+pub fn area_997(cov: &[[f64; 2]; 2]) -> f64 {
+    ellipse_area(cov, CHI2_2DOF_997)
+}
+
+/// A 2-D Gaussian: mean and covariance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gaussian2 {
+    /// Mean.
+    pub mean: [f64; 2],
+    /// Covariance (symmetric).
+    pub cov: [[f64; 2]; 2],
+}
+
+impl Gaussian2 {
+    /// Entropy, nats; see [`gaussian_entropy_2d`].
+    pub fn entropy_nats(&self, min_std_dev: f64) -> f64 {
+        gaussian_entropy_2d(&self.cov, min_std_dev)
+    }
+
+    /// Area of the 99.7 % ellipse; see [`area_997`].
+    pub fn area_997(&self) -> f64 {
+        area_997(&self.cov)
+    }
+}
+
+/// A Gaussian over poses `(x, y, θ)`: the mean heading is a circular mean in
+/// `(−π, π]`, and the covariance is of wrapped heading deviations.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseGaussian {
+    /// Mean pose.
+    pub mean: Pose2,
+    /// Covariance of `(x, y, θ)`, metres and radians (symmetric).
+    pub cov: [[f64; 3]; 3],
+}
+
+impl PoseGaussian {
+    /// Entropy of the full `(x, y, θ)` Gaussian, nats; see [`gaussian_entropy_3d`].
+    pub fn entropy_nats(&self, min_std_dev: f64) -> f64 {
+        gaussian_entropy_3d(&self.cov, min_std_dev)
+    }
+
+    /// The marginal Gaussian of the position `(x, y)`.
+    pub fn position(&self) -> Gaussian2 {
+        Gaussian2 {
+            mean: [self.mean.x, self.mean.y],
+            cov: [
+                [self.cov[0][0], self.cov[0][1]],
+                [self.cov[1][0], self.cov[1][1]],
+            ],
+        }
+    }
+}
+
+/// Fits a Gaussian to weighted 2-D points (weights as in
+/// [`crate::expected::normalized_weights`]).
+pub fn fit_gaussian_2d(points: &[[f64; 2]], weights: &[f64]) -> Result<Gaussian2, WeightError> {
+    let w = normalized_weights(weights, points.len())?;
+    let mut mean = [0.0; 2];
+    for (p, &wi) in points.iter().zip(&w) {
+        mean[0] += wi * p[0];
+        mean[1] += wi * p[1];
+    }
+    let mut cov = [[0.0; 2]; 2];
+    for (p, &wi) in points.iter().zip(&w) {
+        let d = [p[0] - mean[0], p[1] - mean[1]];
+        for r in 0..2 {
+            for c in 0..2 {
+                cov[r][c] += wi * d[r] * d[c];
+            }
+        }
+    }
+    Ok(Gaussian2 { mean, cov })
+}
+
+/// Fits a Gaussian to weighted poses: linear mean of `(x, y)`, weighted circular mean
+/// of `θ` (`atan2(Σ wᵢ sin θᵢ, Σ wᵢ cos θᵢ)`; 0 if the headings cancel out), and the
+/// covariance of `(x − x̄, y − ȳ, wrap(θ − θ̄))`.
+pub fn fit_pose_gaussian(poses: &[Pose2], weights: &[f64]) -> Result<PoseGaussian, WeightError> {
+    let w = normalized_weights(weights, poses.len())?;
+    let (mut x, mut y, mut s, mut c) = (0.0, 0.0, 0.0, 0.0);
+    for (p, &wi) in poses.iter().zip(&w) {
+        x += wi * p.x;
+        y += wi * p.y;
+        s += wi * p.theta.sin();
+        c += wi * p.theta.cos();
+    }
+    let theta = s.atan2(c);
+    let mut cov = [[0.0; 3]; 3];
+    for (p, &wi) in poses.iter().zip(&w) {
+        let d = [p.x - x, p.y - y, normalize_angle(p.theta - theta)];
+        for r in 0..3 {
+            for col in 0..3 {
+                cov[r][col] += wi * d[r] * d[col];
+            }
+        }
+    }
+    Ok(PoseGaussian {
+        mean: Pose2::new(x, y, theta),
+        cov,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chi_square_constant_matches_its_formula() {
+        assert!((chi2_2dof_quantile(0.997) - CHI2_2DOF_997).abs() < 1e-12);
+        // k = 3 holds 98.9 % in 2-D, not 99.7 %.
+        assert!((1.0 - (-4.5f64).exp() - 0.98889).abs() < 1e-5);
+    }
+
+    #[test]
+    fn eigenvalues_3d_of_a_known_matrix() {
+        // Rotated diag(4, 2, 1) about z by 30°.
+        let (s, c) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
+        let m = [
+            [4.0 * c * c + 2.0 * s * s, (4.0 - 2.0) * c * s, 0.0],
+            [(4.0 - 2.0) * c * s, 4.0 * s * s + 2.0 * c * c, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        let e = symmetric_eigenvalues_3d(&m);
+        for (a, b) in e.iter().zip([4.0, 2.0, 1.0]) {
+            assert!((a - b).abs() < 1e-12, "{e:?}");
+        }
+        let e = symmetric_eigenvalues_3d(&[[3.0, 0.0, 0.0], [0.0, 5.0, 0.0], [0.0, 0.0, 1.0]]);
+        assert_eq!(e, [5.0, 3.0, 1.0]);
+        let e = symmetric_eigenvalues_3d(&[[2.0, 1.0, 1.0], [1.0, 2.0, 1.0], [1.0, 1.0, 2.0]]);
+        for (a, b) in e.iter().zip([4.0, 1.0, 1.0]) {
+            assert!((a - b).abs() < 1e-12, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn floor_only_lifts_collapsed_axes() {
+        let cov = [[1.0, 0.0], [0.0, 0.0]];
+        let h = gaussian_entropy_2d(&cov, 1e-3);
+        let expected = gaussian_entropy_from_det(2, 1.0 * 1e-6);
+        assert!((h - expected).abs() < 1e-12);
+        assert_eq!(gaussian_entropy_2d(&cov, 0.0), f64::NEG_INFINITY);
+    }
+
+    #[test]
+    fn ellipse_area_of_a_circle() {
+        let cov = [[0.04, 0.0], [0.0, 0.04]];
+        assert!((ellipse_area(&cov, 9.0) - PI * 0.36).abs() < 1e-12);
+        assert!(area_997(&cov) > ellipse_area(&cov, 9.0));
+    }
+}

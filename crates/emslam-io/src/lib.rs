@@ -1,1 +1,22 @@
-//! Readers and writers (placeholder until the io work lands).
+//! # emslam-io
+//!
+//! Everything emslam reads from or writes to disk, kept out of the math crates:
+//!
+//! - [`carmen`]: streaming reader (plain, gzip or bzip2, detected by magic bytes) and
+//!   writer for CARMEN logs (`FLASER`, `RLASER`, `ROBOTLASER1`, `ODOM`, `TRUEPOS`, `PARAM`);
+//! - [`relations`]: the ground-truth relations of Kümmerle et al. (2009);
+//! - [`trajectory`]: plain-text `timestamp x y theta` trajectories;
+//! - [`mapimage`]: occupancy grids as map_server PGM + YAML and PNG, and drawing on them;
+//! - [`atomic`]: write-to-temp-then-rename, so a crash never leaves half a file.
+//!
+//! Every parser returns a typed error naming the file (and the line, where there is
+//! one) and never panics on malformed input.
+#![warn(missing_docs)]
+
+pub mod atomic;
+pub mod carmen;
+pub mod mapimage;
+pub mod relations;
+pub mod trajectory;
+
+pub use atomic::write_atomically;

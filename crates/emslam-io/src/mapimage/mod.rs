@@ -1,0 +1,682 @@
+//! Occupancy grids as images: ROS map_server maps (PGM + YAML), PNG, and drawing
+//! trajectories on top.
+//!
+//! A [`MapImage`] is what map_server and map_saver exchange: 8-bit grey pixels, row 0
+//! at the top (north), with the world pose of the lower-left corner of the
+//! lower-left pixel as `origin`. Occupancy is `(255 − v) / 255` (`v / 255` when
+//! `negate`). We write occupied cells as 0, free as 254, unknown as exactly 205,
+//! and cells in between as `round(255 · (1 − p))` (never 205), so map_server reads
+//! our maps with its default thresholds (0.65 and 0.196) and other tools' maps load
+//! back into an [`OccupancyGrid`] for `emslam info`.
+//!
+//! Sizes are capped at [`MAX_SIDE`] pixels a side; every malformed file is a
+//! [`MapError`] naming the file (and the line, for YAML and ASCII PGM).
+
+mod pgm;
+mod png_io;
+mod yaml;
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+use emslam_core::OccupancyGrid;
+use emslam_core::grid::cells::{LogOdds, log_odds_from_probability, p_occupied};
+use emslam_core::grid::tiles::CellIndex;
+
+/// The largest width or height accepted, pixels.
+pub const MAX_SIDE: usize = 100_000;
+/// The pixel value for an unknown cell (map_saver's convention).
+pub const UNKNOWN_PIXEL: u8 = 205;
+/// The pixel value for an occupied cell.
+pub const OCCUPIED_PIXEL: u8 = 0;
+/// The pixel value for a free cell.
+pub const FREE_PIXEL: u8 = 254;
+/// map_server's default `occupied_thresh`.
+pub const DEFAULT_OCCUPIED_THRESH: f64 = 0.65;
+/// map_server's default `free_thresh`.
+pub const DEFAULT_FREE_THRESH: f64 = 0.196;
+
+/// A map image with its map_server metadata.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapImage {
+    /// Pixels per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Grey values, row-major, row 0 at the top of the image (largest world y).
+    pub pixels: Vec<u8>,
+    /// Side of a pixel, metres.
+    pub resolution: f64,
+    /// World pose `[x, y, yaw]` (metres, radians) of the lower-left corner of the
+    /// lower-left pixel, as in map_server; yaw is always 0 here.
+    pub origin: [f64; 3],
+    /// Occupancy is `v / 255` instead of `(255 − v) / 255`.
+    pub negate: bool,
+    /// Occupancy above this is occupied.
+    pub occupied_thresh: f64,
+    /// Occupancy below this is free.
+    pub free_thresh: f64,
+}
+
+/// Why a map could not be read.
+#[derive(thiserror::Error, Debug)]
+pub enum MapError {
+    /// A file could not be opened or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the operating system said.
+        source: io::Error,
+    },
+    /// A file is malformed as a whole (header, sizes, truncation, missing keys).
+    #[error("{path}: {message}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A line of a YAML or ASCII PGM file is malformed.
+    #[error("{path}:{line}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong with it.
+        message: String,
+    },
+}
+
+/// The pixel for a cell's log-odds (see the module docs).
+fn pixel_from_log_odds(value: LogOdds, occupied_thresh: f64, free_thresh: f64) -> u8 {
+    if value == 0 {
+        return UNKNOWN_PIXEL;
+    }
+    let p = f64::from(p_occupied(value));
+    if p > occupied_thresh {
+        OCCUPIED_PIXEL
+    } else if p < free_thresh {
+        FREE_PIXEL
+    } else {
+        match (255.0 * (1.0 - p)).round() as u8 {
+            // 205 is reserved for unknown; 204 keeps the cell on the same side of
+            // free_thresh (occupancy 0.2 rather than 0.192).
+            UNKNOWN_PIXEL => UNKNOWN_PIXEL - 1,
+            v => v,
+        }
+    }
+}
+
+/// The map image of the observed part of a grid, with `margin_cells` of unknown
+/// around it; `None` when nothing was observed.
+///
+/// One pixel per cell; `origin` is the lower-left corner of the lower-left cell, so
+/// pixel centres are cell centres.
+pub fn image_from_grid(grid: &OccupancyGrid, margin_cells: usize) -> Option<MapImage> {
+    let bounds = grid.known_bounds()?;
+    // A margin beyond the grid lattice's reach would overflow the cell indices.
+    let margin = margin_cells.min(1 << 20) as i32;
+    let (x0, y0) = (bounds.min.x - margin, bounds.min.y - margin);
+    let (x1, y1) = (bounds.max.x + margin, bounds.max.y + margin);
+    let width = (x1 - x0 + 1) as usize;
+    let height = (y1 - y0 + 1) as usize;
+    let mut lut = [0u8; 256];
+    for (i, slot) in lut.iter_mut().enumerate() {
+        *slot = pixel_from_log_odds(i as u8 as i8, DEFAULT_OCCUPIED_THRESH, DEFAULT_FREE_THRESH);
+    }
+    let mut pixels = Vec::with_capacity(width * height);
+    for y in (y0..=y1).rev() {
+        for x in x0..=x1 {
+            pixels.push(lut[grid.log_odds(CellIndex { x, y }) as u8 as usize]);
+        }
+    }
+    let resolution = grid.resolution();
+    Some(MapImage {
+        width,
+        height,
+        pixels,
+        resolution,
+        origin: [f64::from(x0) * resolution, f64::from(y0) * resolution, 0.0],
+        negate: false,
+        occupied_thresh: DEFAULT_OCCUPIED_THRESH,
+        free_thresh: DEFAULT_FREE_THRESH,
+    })
+}
+
+/// The grid a map image describes: pixels of 205 (after `negate`) are unknown
+/// (log-odds 0), others get the log-odds of their occupancy `(255 − v) / 255`.
+///
+/// Each pixel sets the grid cell holding its centre. The grid lattice is anchored at
+/// the world origin, so an `origin` that is not a multiple of the resolution shifts
+/// the map by less than one cell. `origin` yaw is taken as 0 ([`read_map`] rejects
+/// other values). A pixel whose occupancy rounds to log-odds 0 (v = 127 or 128)
+/// reads as unknown: the grid has no separate "observed, p = 0.5".
+///
+/// # Panics
+/// If `img.resolution` is not finite and positive ([`read_map`] never returns such
+/// an image).
+pub fn grid_from_image(img: &MapImage) -> OccupancyGrid {
+    let mut grid = OccupancyGrid::new(img.resolution);
+    let mut lut = [None; 256];
+    for (v, slot) in lut.iter_mut().enumerate() {
+        let v = if img.negate { 255 - v } else { v };
+        if v != UNKNOWN_PIXEL as usize {
+            let l = log_odds_from_probability((255 - v) as f64 / 255.0);
+            *slot = (l != 0).then_some(l);
+        }
+    }
+    let res = img.resolution;
+    for (row, line) in img
+        .pixels
+        .chunks(img.width.max(1))
+        .take(img.height)
+        .enumerate()
+    {
+        let y = img.origin[1] + ((img.height - 1 - row) as f64 + 0.5) * res;
+        for (col, &v) in line.iter().enumerate() {
+            if let Some(l) = lut[v as usize] {
+                let x = img.origin[0] + (col as f64 + 0.5) * res;
+                grid.set_log_odds(grid.cell_from_world([x, y]), l);
+            }
+        }
+    }
+    grid
+}
+
+fn check_image(img: &MapImage) -> io::Result<()> {
+    let ok = img.width > 0
+        && img.height > 0
+        && img.width.checked_mul(img.height) == Some(img.pixels.len())
+        && img.resolution.is_finite()
+        && img.resolution > 0.0
+        && img.origin[0].is_finite()
+        && img.origin[1].is_finite()
+        && img.origin[2] == 0.0
+        && (0.0..=1.0).contains(&img.free_thresh)
+        && (0.0..=1.0).contains(&img.occupied_thresh);
+    if ok {
+        Ok(())
+    } else {
+        Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "not a writable map image: {} x {} with {} pixels, resolution {}, origin {:?}",
+                img.width,
+                img.height,
+                img.pixels.len(),
+                img.resolution,
+                img.origin
+            ),
+        ))
+    }
+}
+
+/// Writes `dir/stem.pgm` (binary P5) and `dir/stem.yaml` (map_server metadata with
+/// `image: stem.pgm`), each atomically, the image first so that the YAML never
+/// points at a missing or stale image.
+///
+/// # Errors
+/// `InvalidInput` for an inconsistent image (pixel count, resolution, non-zero yaw),
+/// otherwise I/O errors.
+pub fn write_pgm_yaml(dir: &Path, stem: &str, img: &MapImage) -> io::Result<()> {
+    check_image(img)?;
+    let image_name = format!("{stem}.pgm");
+    let pgm = pgm::encode_p5(img.width, img.height, &img.pixels);
+    crate::write_atomically(&dir.join(&image_name), |w| io::Write::write_all(w, &pgm))?;
+    let meta = yaml::MapMeta {
+        image: Some(image_name),
+        resolution: img.resolution,
+        origin: img.origin,
+        negate: img.negate,
+        occupied_thresh: img.occupied_thresh,
+        free_thresh: img.free_thresh,
+    };
+    let text = yaml::render(&meta);
+    crate::write_atomically(&dir.join(format!("{stem}.yaml")), |w| {
+        io::Write::write_all(w, text.as_bytes())
+    })
+}
+
+const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+fn read_bytes(path: &Path) -> Result<Vec<u8>, MapError> {
+    std::fs::read(path).map_err(|source| MapError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+fn is_image(bytes: &[u8]) -> bool {
+    bytes.starts_with(PNG_SIGNATURE) || bytes.starts_with(b"P5") || bytes.starts_with(b"P2")
+}
+
+/// Decodes image bytes (PGM or PNG, by content) to `(width, height, pixels)`.
+fn decode_image_bytes(bytes: &[u8], path: &Path) -> Result<(usize, usize, Vec<u8>), MapError> {
+    let name = path.display().to_string();
+    if bytes.starts_with(PNG_SIGNATURE) {
+        png_io::decode(bytes, &name)
+    } else if is_image(bytes) {
+        pgm::decode(bytes, &name)
+    } else {
+        Err(MapError::Format {
+            path: name,
+            message: "not a PGM (P5/P2) or PNG image".into(),
+        })
+    }
+}
+
+fn parse_yaml_bytes(bytes: &[u8], path: &Path) -> Result<yaml::MapMeta, MapError> {
+    let name = path.display().to_string();
+    let text = std::str::from_utf8(bytes).map_err(|e| MapError::Format {
+        path: name.clone(),
+        message: format!(
+            "not a YAML text file (invalid UTF-8 at byte {})",
+            e.valid_up_to()
+        ),
+    })?;
+    yaml::parse(text, &name)
+}
+
+fn assemble(meta: yaml::MapMeta, (width, height, pixels): (usize, usize, Vec<u8>)) -> MapImage {
+    MapImage {
+        width,
+        height,
+        pixels,
+        resolution: meta.resolution,
+        origin: meta.origin,
+        negate: meta.negate,
+        occupied_thresh: meta.occupied_thresh,
+        free_thresh: meta.free_thresh,
+    }
+}
+
+/// Reads a map: a map_server `.yaml` (whose `image:` is found relative to the YAML's
+/// directory), or a `.pgm` (P5 or P2, 8-bit) or `.png` (grey, RGB or RGBA, reduced
+/// to grey) whose resolution and origin come from a sidecar `.yaml` (or `.yml`) of
+/// the same stem. The file type is told by content, not by name.
+///
+/// # Errors
+/// A [`MapError`] naming the offending file: unreadable or missing files, a bare
+/// image with no sidecar YAML ("need YAML for resolution"), malformed or truncated
+/// images, sizes over [`MAX_SIDE`], non-positive or NaN resolutions, origin yaw ≠ 0,
+/// `mode: raw`.
+pub fn read_map(path: &Path) -> Result<MapImage, MapError> {
+    let bytes = read_bytes(path)?;
+    if !is_image(&bytes) {
+        let meta = parse_yaml_bytes(&bytes, path)?;
+        let image = meta.image.clone().ok_or_else(|| MapError::Format {
+            path: path.display().to_string(),
+            message: "missing key image".into(),
+        })?;
+        let image_path = match path.parent() {
+            Some(dir) if Path::new(&image).is_relative() => dir.join(&image),
+            _ => PathBuf::from(&image),
+        };
+        let image_bytes = read_bytes(&image_path)?;
+        return Ok(assemble(
+            meta,
+            decode_image_bytes(&image_bytes, &image_path)?,
+        ));
+    }
+    let sidecar = ["yaml", "yml"]
+        .iter()
+        .map(|ext| path.with_extension(ext))
+        .find(|p| p.is_file())
+        .ok_or_else(|| MapError::Format {
+            path: path.display().to_string(),
+            message: format!(
+                "need YAML for resolution: no {} next to the image",
+                path.with_extension("yaml").file_name().map_or_else(
+                    || "sidecar .yaml".into(),
+                    |n| n.to_string_lossy().into_owned()
+                )
+            ),
+        })?;
+    let meta = parse_yaml_bytes(&read_bytes(&sidecar)?, &sidecar)?;
+    Ok(assemble(meta, decode_image_bytes(&bytes, path)?))
+}
+
+/// Writes 8-bit grey pixels (row-major, row 0 at the top) as a PNG, atomically.
+///
+/// # Errors
+/// `InvalidInput` if `pixels.len() != width * height` or a side is 0, otherwise I/O
+/// errors.
+pub fn write_png_gray(path: &Path, width: usize, height: usize, pixels: &[u8]) -> io::Result<()> {
+    png_io::write(path, width, height, pixels, png::ColorType::Grayscale, 1)
+}
+
+/// Writes 8-bit RGB pixels (3 bytes per pixel, row-major, row 0 at the top) as a
+/// PNG, atomically.
+///
+/// # Errors
+/// `InvalidInput` if `rgb.len() != 3 * width * height` or a side is 0, otherwise I/O
+/// errors.
+pub fn write_png_rgb(path: &Path, width: usize, height: usize, rgb: &[u8]) -> io::Result<()> {
+    png_io::write(path, width, height, rgb, png::ColorType::Rgb, 3)
+}
+
+/// The image as RGB bytes (grey replicated; `negate` applied so that occupied is
+/// dark), ready for [`draw_polyline`] and [`write_png_rgb`].
+pub fn rgb_from_image(img: &MapImage) -> Vec<u8> {
+    img.pixels
+        .iter()
+        .flat_map(|&v| {
+            let v = if img.negate { 255 - v } else { v };
+            [v, v, v]
+        })
+        .collect()
+}
+
+/// Clips the segment `a`–`b` to the box `[0, w] × [0, h]` (Liang–Barsky).
+fn clip(a: [f64; 2], b: [f64; 2], w: f64, h: f64) -> Option<([f64; 2], [f64; 2])> {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-d[0], a[0]),
+        (d[0], w - a[0]),
+        (-d[1], a[1]),
+        (d[1], h - a[1]),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                if r > t1 {
+                    return None;
+                }
+                t0 = t0.max(r);
+            } else {
+                if r < t0 {
+                    return None;
+                }
+                t1 = t1.min(r);
+            }
+        }
+    }
+    Some((
+        [a[0] + t0 * d[0], a[1] + t0 * d[1]],
+        [a[0] + t1 * d[0], a[1] + t1 * d[1]],
+    ))
+}
+
+/// Draws a polyline given in world coordinates (metres) onto `rgb` (as made by
+/// [`rgb_from_image`] for `img`), one pixel wide, clipped to the image.
+///
+/// Points map to pixels through `img.origin` and `img.resolution`. Non-finite
+/// points break the line; a single point draws one pixel. Pixels outside `rgb` (if
+/// it does not match `img`) are left alone.
+pub fn draw_polyline(rgb: &mut [u8], img: &MapImage, points_in_world: &[[f64; 2]], color: [u8; 3]) {
+    if img.width == 0 || img.height == 0 || !(img.resolution.is_finite() && img.resolution > 0.0) {
+        return;
+    }
+    let (w, h) = (img.width as f64, img.height as f64);
+    // Continuous pixel coordinates: column from the left, row from the top.
+    let to_pixel = |p: &[f64; 2]| {
+        [
+            (p[0] - img.origin[0]) / img.resolution,
+            h - (p[1] - img.origin[1]) / img.resolution,
+        ]
+    };
+    let cell = |p: [f64; 2]| {
+        (
+            (p[0].floor() as i64).clamp(0, img.width as i64 - 1),
+            (p[1].floor() as i64).clamp(0, img.height as i64 - 1),
+        )
+    };
+    let mut plot = |col: i64, row: i64| {
+        let i = (row as usize * img.width + col as usize) * 3;
+        if let Some(px) = rgb.get_mut(i..i + 3) {
+            px.copy_from_slice(&color);
+        }
+    };
+    let finite = |p: &[f64; 2]| p[0].is_finite() && p[1].is_finite();
+    if let [only] = points_in_world {
+        let p = to_pixel(only);
+        if finite(&p) && (0.0..w).contains(&p[0]) && (0.0..h).contains(&p[1]) {
+            let (c, r) = cell(p);
+            plot(c, r);
+        }
+        return;
+    }
+    for pair in points_in_world.windows(2) {
+        let (a, b) = (to_pixel(&pair[0]), to_pixel(&pair[1]));
+        if !(finite(&a) && finite(&b)) {
+            continue;
+        }
+        let Some((a, b)) = clip(a, b, w, h) else {
+            continue;
+        };
+        let ((mut x, mut y), (x1, y1)) = (cell(a), cell(b));
+        // Bresenham over the integer end points; both are inside, and so is every
+        // pixel between them.
+        let (dx, dy) = ((x1 - x).abs(), -(y1 - y).abs());
+        let (sx, sy) = (if x < x1 { 1 } else { -1 }, if y < y1 { 1 } else { -1 });
+        let mut err = dx + dy;
+        loop {
+            plot(x, y);
+            if x == x1 && y == y1 {
+                break;
+            }
+            let e2 = 2 * err;
+            if e2 >= dy {
+                err += dy;
+                x += sx;
+            }
+            if e2 <= dx {
+                err += dx;
+                y += sy;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_grid() -> OccupancyGrid {
+        let mut g = OccupancyGrid::new(0.1);
+        for x in -3..=4 {
+            for y in 2..=5 {
+                g.set_log_odds(CellIndex { x, y }, -40);
+            }
+        }
+        g.set_log_odds(CellIndex { x: 4, y: 5 }, 60);
+        g.set_log_odds(CellIndex { x: -3, y: 2 }, 5);
+        g
+    }
+
+    #[test]
+    fn pixel_rule() {
+        assert_eq!(pixel_from_log_odds(0, 0.65, 0.196), 205);
+        assert_eq!(pixel_from_log_odds(100, 0.65, 0.196), 0);
+        assert_eq!(pixel_from_log_odds(-100, 0.65, 0.196), 254);
+        for v in -127i8..=127 {
+            let px = pixel_from_log_odds(v, 0.65, 0.196);
+            assert_eq!(px == 205, v == 0, "log-odds {v}");
+        }
+        // A cell at p just above free_thresh would round to 205.
+        let l = (1..127i8)
+            .map(|k| -k)
+            .find(|&l| (255.0 * (1.0 - f64::from(p_occupied(l)))).round() as u8 == 205);
+        if let Some(l) = l {
+            assert_eq!(pixel_from_log_odds(l, 0.65, 0.196), 204);
+        }
+    }
+
+    #[test]
+    fn image_layout_is_north_up_with_margin() {
+        let g = sample_grid();
+        let img = image_from_grid(&g, 2).unwrap();
+        assert_eq!((img.width, img.height), (8 + 4, 4 + 4));
+        assert!((img.origin[0] - (-5.0 * 0.1)).abs() < 1e-12);
+        assert!((img.origin[1] - 0.0).abs() < 1e-12);
+        // Top-left of the known block is cell (-3, 5): row 2, column 2.
+        let at = |col: usize, row: usize| img.pixels[row * img.width + col];
+        assert_eq!(at(2, 2), 254);
+        assert_eq!(at(9, 2), 0, "occupied cell (4, 5) at the top right");
+        assert_eq!(at(0, 0), 205);
+        let mid = at(2, 5);
+        assert!(mid > 89 && mid < 205 && mid != 205, "in-between cell {mid}");
+        assert!(image_from_grid(&OccupancyGrid::new(0.1), 3).is_none());
+    }
+
+    #[test]
+    fn grid_image_grid_keeps_classes_and_places() {
+        let g = sample_grid();
+        let img = image_from_grid(&g, 1).unwrap();
+        let back = grid_from_image(&img);
+        assert_eq!(back.known_bounds(), g.known_bounds());
+        let b = g.known_bounds().unwrap();
+        for y in b.min.y - 1..=b.max.y + 1 {
+            for x in b.min.x - 1..=b.max.x + 1 {
+                let c = CellIndex { x, y };
+                let (p, q) = (g.p_occupied(c), back.p_occupied(c));
+                assert_eq!(g.log_odds(c) == 0, back.log_odds(c) == 0, "{c:?}");
+                assert_eq!(p > 0.65, q > 0.65, "{c:?}");
+                assert_eq!(p < 0.196, q < 0.196, "{c:?}");
+                if (0.196..=0.65).contains(&p) {
+                    assert!((p - q).abs() < 0.01, "{c:?}: {p} vs {q}");
+                }
+            }
+        }
+        let mut negated = img.clone();
+        negated.negate = true;
+        for v in &mut negated.pixels {
+            *v = 255 - *v;
+        }
+        let back2 = grid_from_image(&negated);
+        assert_eq!(back2.known_bounds(), g.known_bounds());
+        assert_eq!(
+            back2.log_odds(CellIndex { x: 4, y: 5 }),
+            back.log_odds(CellIndex { x: 4, y: 5 })
+        );
+    }
+
+    #[test]
+    fn polyline_is_clipped_and_lands_on_the_right_pixels() {
+        let img = MapImage {
+            width: 10,
+            height: 5,
+            pixels: vec![205; 50],
+            resolution: 0.5,
+            origin: [-1.0, -1.0, 0.0],
+            negate: false,
+            occupied_thresh: 0.65,
+            free_thresh: 0.196,
+        };
+        let mut rgb = rgb_from_image(&img);
+        assert_eq!(rgb.len(), 150);
+        let red = [255, 0, 0];
+        // Along world y = 0.25 (row 2 from the top: rows cover y in [1.0, 1.5) at row 0).
+        draw_polyline(&mut rgb, &img, &[[-100.0, 0.25], [100.0, 0.25]], red);
+        for col in 0..10 {
+            let i = (2 * 10 + col) * 3;
+            assert_eq!(&rgb[i..i + 3], &red, "col {col}");
+        }
+        let painted = rgb.chunks(3).filter(|p| p == &red).count();
+        assert_eq!(painted, 10);
+        // Entirely outside, NaN and a single point.
+        let before = rgb.clone();
+        draw_polyline(
+            &mut rgb,
+            &img,
+            &[[-100.0, 50.0], [100.0, 50.0]],
+            [0, 0, 255],
+        );
+        draw_polyline(&mut rgb, &img, &[[f64::NAN, 0.0], [1.0, 1.0]], [0, 0, 255]);
+        assert_eq!(rgb, before);
+        draw_polyline(&mut rgb, &img, &[[-0.9, -0.9]], [0, 255, 0]);
+        let i = (4 * 10) * 3;
+        assert_eq!(&rgb[i..i + 3], &[0, 255, 0]);
+        // A diagonal through the whole image touches a connected run of pixels.
+        let mut rgb = rgb_from_image(&img);
+        draw_polyline(&mut rgb, &img, &[[-1.0, -1.0], [4.0, 1.5]], red);
+        assert_eq!(rgb.chunks(3).filter(|p| p == &red).count(), 10);
+        // A wrong-sized buffer is not a panic.
+        draw_polyline(&mut [0u8; 7], &img, &[[-1.0, -1.0], [4.0, 1.5]], red);
+    }
+}
+
+/// No bytes make the map parsers panic: random input, and random mutations of
+/// valid PGM, PNG and YAML files.
+#[cfg(test)]
+mod no_panic {
+    use proptest::prelude::*;
+
+    fn valid_pgm() -> Vec<u8> {
+        super::pgm::encode_p5(7, 5, &(0..35).map(|i| (i * 7) as u8).collect::<Vec<_>>())
+    }
+
+    fn valid_png() -> Vec<u8> {
+        let mut out = Vec::new();
+        {
+            let mut e = png::Encoder::new(&mut out, 6, 4);
+            e.set_color(png::ColorType::Rgba);
+            e.set_depth(png::BitDepth::Eight);
+            let mut w = e.write_header().unwrap();
+            w.write_image_data(&[128u8; 6 * 4 * 4]).unwrap();
+            w.finish().unwrap();
+        }
+        out
+    }
+
+    const VALID_YAML: &str = "image: 'a b.pgm'\nresolution: 0.05\norigin: [-1.0, 2.0, 0.0]\n\
+                              negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: scale\n";
+
+    fn check(bytes: &[u8]) {
+        if let Ok((w, h, px)) = super::pgm::decode(bytes, "x.pgm") {
+            assert_eq!(w * h, px.len());
+        }
+        if let Ok((w, h, px)) = super::png_io::decode(bytes, "x.png") {
+            assert_eq!(w * h, px.len());
+        }
+        if let Ok(text) = std::str::from_utf8(bytes)
+            && let Ok(meta) = super::yaml::parse(text, "x.yaml")
+        {
+            assert!(meta.resolution > 0.0 && meta.resolution.is_finite());
+        }
+    }
+
+    fn mutated(base: Vec<u8>) -> impl Strategy<Value = Vec<u8>> {
+        let len = base.len();
+        (
+            proptest::collection::vec((0..len, any::<u8>()), 0..6),
+            0..=len,
+        )
+            .prop_map(move |(flips, keep)| {
+                let mut b = base.clone();
+                for (i, v) in flips {
+                    b[i] = v;
+                }
+                b.truncate(keep);
+                b
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1000))]
+
+        #[test]
+        fn random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
+            check(&bytes);
+            let mut with_magic = b"P5".to_vec();
+            with_magic.extend_from_slice(&bytes);
+            check(&with_magic);
+        }
+
+        #[test]
+        fn mutated_pgm(bytes in mutated(valid_pgm())) { check(&bytes); }
+
+        #[test]
+        fn mutated_png(bytes in mutated(valid_png())) { check(&bytes); }
+
+        #[test]
+        fn mutated_yaml(bytes in mutated(VALID_YAML.as_bytes().to_vec())) { check(&bytes); }
+    }
+}

@@ -1,1 +1,72 @@
-fn main() {}
+//! `emslam`: the command line. Subcommands only parse arguments into library
+//! configurations, call the libraries and report; no algorithm lives here.
+
+mod bench;
+mod eval;
+mod map;
+mod util;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// 2D laser SLAM with Rao–Blackwellized particle filters and the expected-map
+/// uncertainty measures of Blanco et al. (IJRR 2008).
+#[derive(Parser, Debug)]
+#[command(name = "emslam", version, about, long_about = None)]
+struct Cli {
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Map a CARMEN log (plain, .gz or .bz2) with the particle filter.
+    Map(map::MapArgs),
+    /// Score a trajectory against ground-truth relations (Kümmerle et al. 2009).
+    Eval(eval::EvalArgs),
+    /// Time `emslam map` over particle counts and resolutions.
+    Bench(bench::BenchArgs),
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    if let Some(n) = cli.threads {
+        anyhow::ensure!(
+            (1..=1024).contains(&n),
+            "--threads must be in 1..=1024, got {n}"
+        );
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
+    }
+    match cli.command {
+        Command::Map(args) => map::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Bench(args) => bench::run(args, cli.threads),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            // A closed pipe (`emslam eval … | head`) is the reader's choice, not a failure.
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("error: {e}");
+            for cause in e.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::from(2)
+        }
+    }
+}

@@ -107,6 +107,8 @@ impl Mul for Pose2 {
     type Output = Pose2;
     /// Composition: `(a_from_b * b_from_c) = a_from_c`.
     #[inline]
+    // Composing rotations adds their angles; the `+` is the group operation.
+    #[allow(clippy::suspicious_arithmetic_impl)]
     fn mul(self, rhs: Pose2) -> Pose2 {
         let [x, y] = self.transform_point([rhs.x, rhs.y]);
         Pose2::new(x, y, self.theta + rhs.theta)

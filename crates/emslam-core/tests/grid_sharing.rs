@@ -1,3 +1,4 @@
+//! Copy-on-write sharing of tiles between grids.
 use std::sync::Arc;
 
 use emslam_core::grid::insert::BeamModel;
@@ -30,5 +31,8 @@ fn a_clone_shares_every_tile_until_it_writes() {
         .filter(|(t, tile)| b.tile(*t).is_some_and(|bt| Arc::ptr_eq(bt, tile)))
         .count();
     assert!(shared_after < shared_before);
-    assert!(shared_after >= shared_before - 4, "{shared_after} of {shared_before}");
+    assert!(
+        shared_after >= shared_before - 4,
+        "{shared_after} of {shared_before}"
+    );
 }

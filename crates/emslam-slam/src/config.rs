@@ -100,13 +100,23 @@ pub struct MatcherConfig {
     pub angular_step: f64,
     /// How many times the steps are halved before the climb stops.
     pub refinements: u32,
+    /// Headings tried before climbing: ±k angular steps around the prediction.
+    pub heading_sweep: u32,
     /// Use every k-th beam for matching (1 = all).
     pub beam_skip: usize,
+    /// Matched end points closer than this to the previous one are dropped,
+    /// metres (0 = keep all). The likelihood always uses every beam.
+    pub min_point_spacing: f64,
     /// Beams longer than this are not matched, metres.
     pub max_range: f64,
-    /// Minimum score (sum over matched beams) to accept the matched pose;
-    /// below it the particle keeps its odometry sample.
+    /// Minimum score, as a fraction of the matched end points, to accept the
+    /// matched pose; below it the particle keeps its odometry sample.
     pub minimum_score: f64,
+    /// A match that moves the pose further than this from the odometry prediction
+    /// is rejected as a false optimum (metres).
+    pub max_correction_linear: f64,
+    /// The same bound in heading (radians).
+    pub max_correction_angular: f64,
     /// Standard deviation of the end-point likelihood, metres.
     pub likelihood_sigma: f64,
     /// Divides the summed log-likelihood: beams are far from independent, and
@@ -122,9 +132,13 @@ impl Default for MatcherConfig {
             linear_step: 0.05,
             angular_step: 0.05,
             refinements: 5,
+            heading_sweep: 3,
             beam_skip: 1,
+            min_point_spacing: 0.1,
             max_range: 30.0,
-            minimum_score: 20.0,
+            minimum_score: 0.15,
+            max_correction_linear: 0.3,
+            max_correction_angular: 0.2,
             likelihood_sigma: 0.075,
             likelihood_temperature: 90.0,
         }
@@ -244,11 +258,19 @@ impl RbpfConfig {
         positive("matcher.angular_step", m.angular_step)?;
         positive("matcher.max_range", m.max_range)?;
         positive("matcher.likelihood_sigma", m.likelihood_sigma)?;
+        positive("matcher.max_correction_linear", m.max_correction_linear)?;
+        positive("matcher.max_correction_angular", m.max_correction_angular)?;
         positive("matcher.likelihood_temperature", m.likelihood_temperature)?;
         if !(0..=5).contains(&m.window) {
             return Err(SlamError::Config(format!(
                 "matcher.window must be in 0..=5 cells, got {}",
                 m.window
+            )));
+        }
+        if m.heading_sweep > 50 {
+            return Err(SlamError::Config(format!(
+                "matcher.heading_sweep must be ≤ 50, got {}",
+                m.heading_sweep
             )));
         }
         if m.refinements > 20 {
@@ -257,11 +279,20 @@ impl RbpfConfig {
                 m.refinements
             )));
         }
+        if !(m.min_point_spacing.is_finite() && (0.0..=10.0).contains(&m.min_point_spacing)) {
+            return Err(SlamError::Config(format!(
+                "matcher.min_point_spacing must be in [0, 10] metres, got {}",
+                m.min_point_spacing
+            )));
+        }
         if m.beam_skip == 0 {
             return Err(SlamError::Config("matcher.beam_skip must be ≥ 1".into()));
         }
-        if !m.minimum_score.is_finite() {
-            return Err(SlamError::Config("matcher.minimum_score must be finite".into()));
+        if !(m.minimum_score.is_finite() && (0.0..=1.0).contains(&m.minimum_score)) {
+            return Err(SlamError::Config(format!(
+                "matcher.minimum_score must be a fraction in [0, 1], got {}",
+                m.minimum_score
+            )));
         }
         let r = self.resampling.threshold;
         if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
@@ -291,8 +322,7 @@ impl RbpfConfig {
             .validate()
             .map_err(|e| SlamError::Config(format!("grid: {e}")))?;
         let u = &self.update;
-        if !(u.linear.is_finite() && u.linear >= 0.0 && u.angular.is_finite() && u.angular >= 0.0)
-        {
+        if !(u.linear.is_finite() && u.linear >= 0.0 && u.angular.is_finite() && u.angular >= 0.0) {
             return Err(SlamError::Config(format!(
                 "update.linear and update.angular must be ≥ 0, got {} and {}",
                 u.linear, u.angular

@@ -92,7 +92,7 @@ impl Rbpf {
         Ok(Rbpf {
             noise: config.motion.noise(),
             beam_model: config.grid.beam_model(),
-            matcher: ScanMatcher::new(&config.matcher),
+            matcher: ScanMatcher::new(&config.matcher, config.grid.resolution),
             particles: Vec::new(),
             update_odometry: Vec::new(),
             resamplings: 0,
@@ -147,18 +147,6 @@ impl Rbpf {
         self.particles.get(self.best_index())
     }
 
-    /// Corrected pose of the robot at a scan that did not trigger an update: the
-    /// best particle's pose at the last update, moved by the odometry since then.
-    pub fn pose_between_updates(
-        path: &[(usize, Pose2)],
-        update_odometry: &[Pose2],
-        last_update: usize,
-        odom_from_robot: &Pose2,
-    ) -> Pose2 {
-        let corrected = path[last_update].1;
-        corrected * update_odometry[last_update].between(odom_from_robot)
-    }
-
     /// Feeds one scan with the odometry pose at which it was taken.
     pub fn process(
         &mut self,
@@ -191,22 +179,26 @@ impl Rbpf {
 
         let prepared = PreparedScan::new(scan, &self.config.matcher);
         let (seed, noise, matcher) = (self.config.seed, self.noise, &self.matcher);
-        let (minimum_score, temperature) = (
-            self.config.matcher.minimum_score,
-            self.config.matcher.likelihood_temperature,
-        );
+        let mc = &self.config.matcher;
+        let (minimum_score, temperature) = (mc.minimum_score, mc.likelihood_temperature);
+        let (max_linear, max_angular) = (mc.max_correction_linear, mc.max_correction_angular);
         let outcomes: Vec<(u32, bool)> = self
             .particles
             .par_iter_mut()
             .enumerate()
             .map(|(i, p)| {
                 let mut rng = stream(seed, update, i as u64);
+                let odometry_only = p.world_from_robot * delta;
                 let predicted = p.world_from_robot * noise.sample(&delta, &mut rng);
                 let (pose, evaluations, rejected) = if prepared.is_empty() {
                     (predicted, 0, true)
                 } else {
                     let m = matcher.optimize(&p.grid, predicted, &robot_from_laser, &prepared);
-                    if m.score >= minimum_score {
+                    let correction = odometry_only.between(&m.world_from_robot);
+                    if m.score >= minimum_score * prepared.matched_len() as f64
+                        && correction.translation_norm() <= max_linear
+                        && correction.theta.abs() <= max_angular
+                    {
                         (m.world_from_robot, m.evaluations, false)
                     } else {
                         (predicted, m.evaluations, true)
@@ -260,7 +252,11 @@ impl Rbpf {
         // raw odometry can be overlaid.
         let world_from_robot = odom_from_robot;
         let mut grid = OccupancyGrid::new(self.config.grid.resolution);
-        grid.insert_scan(&(world_from_robot * robot_from_laser), scan, &self.beam_model);
+        grid.insert_scan(
+            &(world_from_robot * robot_from_laser),
+            scan,
+            &self.beam_model,
+        );
         let root = TrajectoryNode::child_of(None, world_from_robot, 0);
         let m = self.config.particles;
         let uniform = -(m as f64).ln();

@@ -25,10 +25,12 @@ pub mod config;
 pub mod filter;
 pub mod matcher;
 pub mod resample;
+pub mod session;
 pub mod trajectory;
 
 pub use config::RbpfConfig;
 pub use filter::{Particle, Rbpf, StepReport};
+pub use session::{MappingSession, SessionStats};
 
 /// Errors of the filter.
 #[derive(Debug, thiserror::Error)]

@@ -13,30 +13,49 @@ use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 
 use crate::config::MatcherConfig;
 
-/// A scan reduced to what matching needs: end points and bearings in the laser
-/// frame, for the beams that returned within the matcher's range.
+/// End points and bearings in the laser frame.
+#[derive(Clone, Debug, Default)]
+struct Points {
+    /// End points in the laser frame, metres.
+    in_laser: Vec<[f64; 2]>,
+    /// Unit bearing of each end point in the laser frame.
+    bearings: Vec<[f64; 2]>,
+}
+
+/// A scan reduced to what matching needs, for the beams that returned within the
+/// matcher's range: all of them for the likelihood, and a thinned set for the
+/// climber.
+///
+/// Thinning keeps every `beam_skip`-th return and then drops returns closer than
+/// `min_point_spacing` to the last one kept: near the robot consecutive beams land
+/// centimetres apart and say the same thing, so matching them all only costs time.
 #[derive(Clone, Debug, Default)]
 pub struct PreparedScan {
-    /// End points in the laser frame, metres.
-    points_in_laser: Vec<[f64; 2]>,
-    /// Unit bearing of each end point in the laser frame.
-    bearings_in_laser: Vec<[f64; 2]>,
-    /// Every `beam_skip`-th point is matched; all are used for the likelihood.
-    beam_skip: usize,
+    all: Points,
+    matched: Points,
 }
 
 impl PreparedScan {
     /// Keeps the returns of `scan` within `config.max_range`.
     pub fn new(scan: &LaserScan, config: &MatcherConfig) -> Self {
-        let mut p = PreparedScan {
-            beam_skip: config.beam_skip.max(1),
-            ..Default::default()
-        };
-        for (bearing, r) in scan.beams() {
-            if scan.is_return(r) && (r as f64) <= config.max_range {
-                let (s, c) = bearing.sin_cos();
-                p.points_in_laser.push([r as f64 * c, r as f64 * s]);
-                p.bearings_in_laser.push([c, s]);
+        let mut p = PreparedScan::default();
+        let mut last_kept: Option<[f64; 2]> = None;
+        let spacing2 = config.min_point_spacing * config.min_point_spacing;
+        let skip = config.beam_skip.max(1);
+        for (i, (bearing, r)) in scan.beams().enumerate() {
+            if !(scan.is_return(r) && (r as f64) <= config.max_range) {
+                continue;
+            }
+            let (s, c) = bearing.sin_cos();
+            let point = [r as f64 * c, r as f64 * s];
+            p.all.in_laser.push(point);
+            p.all.bearings.push([c, s]);
+            let far_enough = last_kept
+                .is_none_or(|q| (q[0] - point[0]).powi(2) + (q[1] - point[1]).powi(2) >= spacing2);
+            if i % skip == 0 && far_enough {
+                p.matched.in_laser.push(point);
+                p.matched.bearings.push([c, s]);
+                last_kept = Some(point);
             }
         }
         p
@@ -44,20 +63,33 @@ impl PreparedScan {
 
     /// Number of usable returns.
     pub fn len(&self) -> usize {
-        self.points_in_laser.len()
+        self.all.in_laser.len()
+    }
+
+    /// Number of returns the climber matches.
+    pub fn matched_len(&self) -> usize {
+        self.matched.in_laser.len()
     }
 
     /// True when the scan has no usable return.
     pub fn is_empty(&self) -> bool {
-        self.points_in_laser.is_empty()
+        self.all.in_laser.is_empty()
     }
 }
+
+/// Entries of the score table (over the squared distances a window can produce).
+const SCORE_TABLE_SIZE: usize = 1024;
 
 /// The matcher: configuration plus the lookups derived from it.
 #[derive(Clone, Debug)]
 pub struct ScanMatcher {
     config: MatcherConfig,
     query: HitQuery,
+    /// `exp(-d² / 2σ²)` sampled over `[0, max_d2]`: `exp` was a fifth of the
+    /// matcher's time.
+    score_table: Vec<f64>,
+    /// Table entries per m² of squared distance.
+    score_table_scale: f64,
 }
 
 /// Result of matching one scan against one map.
@@ -72,8 +104,13 @@ pub struct MatchResult {
 }
 
 impl ScanMatcher {
-    /// A matcher for `config`.
-    pub fn new(config: &MatcherConfig) -> Self {
+    /// A matcher for `config` on grids of `resolution` metres.
+    pub fn new(config: &MatcherConfig, resolution: f64) -> Self {
+        // The farthest a window cell centre can be from the end point.
+        let reach = (config.window as f64 + 0.5) * resolution;
+        let max_d2 = 2.0 * reach * reach;
+        let scale = (SCORE_TABLE_SIZE - 1) as f64 / max_d2;
+        let inv = -0.5 / (config.score_sigma * config.score_sigma);
         ScanMatcher {
             config: config.clone(),
             query: HitQuery {
@@ -82,27 +119,25 @@ impl ScanMatcher {
                 occupied_at: 8,
                 free_at: -4,
             },
+            score_table: (0..SCORE_TABLE_SIZE)
+                .map(|i| (i as f64 / scale * inv).exp())
+                .collect(),
+            score_table_scale: scale,
         }
     }
 
-    /// Calls `f(d²)` for every point considered (every `step`-th), with `None`
-    /// for points that match nothing in the window.
+    /// Calls `f(d²)` for every point, with `None` for points that match nothing
+    /// in the window.
     #[inline]
     fn for_each_match(
         &self,
         grid: &OccupancyGrid,
         world_from_laser: &Pose2,
-        scan: &PreparedScan,
-        step: usize,
+        points: &Points,
         mut f: impl FnMut(Option<f64>),
     ) {
         let (s, c) = world_from_laser.theta.sin_cos();
-        for (p, b) in scan
-            .points_in_laser
-            .iter()
-            .zip(&scan.bearings_in_laser)
-            .step_by(step)
-        {
+        for (p, b) in points.in_laser.iter().zip(&points.bearings) {
             let end = [
                 world_from_laser.x + c * p[0] - s * p[1],
                 world_from_laser.y + s * p[0] + c * p[1],
@@ -120,16 +155,16 @@ impl ScanMatcher {
         robot_from_laser: &Pose2,
         scan: &PreparedScan,
     ) -> f64 {
-        let inv = -0.5 / (self.config.score_sigma * self.config.score_sigma);
         let mut total = 0.0;
+        let last = SCORE_TABLE_SIZE - 1;
         self.for_each_match(
             grid,
             &(*world_from_robot * *robot_from_laser),
-            scan,
-            scan.beam_skip,
+            &scan.matched,
             |d2| {
                 if let Some(d2) = d2 {
-                    total += (d2 * inv).exp();
+                    let i = ((d2 * self.score_table_scale + 0.5) as usize).min(last);
+                    total += self.score_table[i];
                 }
             },
         );
@@ -153,8 +188,7 @@ impl ScanMatcher {
         self.for_each_match(
             grid,
             &(*world_from_robot * *robot_from_laser),
-            scan,
-            1,
+            &scan.all,
             |d2| total += d2.unwrap_or(cap).min(cap) * inv,
         );
         total
@@ -168,9 +202,25 @@ impl ScanMatcher {
         robot_from_laser: &Pose2,
         scan: &PreparedScan,
     ) -> MatchResult {
+        // A coarse sweep in heading first: odometry is worst in rotation, and a
+        // climber that starts more than a step or two off in θ finds a local optimum.
         let mut current = initial;
         let mut current_score = self.score(grid, &current, robot_from_laser, scan);
         let mut evaluations = 1;
+        let k = self.config.heading_sweep as i32;
+        for j in (-k..=k).filter(|&j| j != 0) {
+            let candidate = Pose2::new(
+                initial.x,
+                initial.y,
+                initial.theta + j as f64 * self.config.angular_step,
+            );
+            let s = self.score(grid, &candidate, robot_from_laser, scan);
+            evaluations += 1;
+            if s > current_score {
+                current = candidate;
+                current_score = s;
+            }
+        }
         let (mut dl, mut da) = (self.config.linear_step, self.config.angular_step);
         let mut refinements = 0;
         // A bound on iterations keeps a pathological map from spinning the climber.
@@ -266,8 +316,12 @@ mod tests {
         for _ in 0..3 {
             grid.insert_scan(&truth, &room_scan(&truth), &model);
         }
-        let config = MatcherConfig::default();
-        let matcher = ScanMatcher::new(&config);
+        // Every beam, to test the climber's precision rather than the thinning.
+        let config = MatcherConfig {
+            min_point_spacing: 0.0,
+            ..MatcherConfig::default()
+        };
+        let matcher = ScanMatcher::new(&config, 0.05);
         let moved = Pose2::new(-1.0, 0.5, -0.3);
         let scan = PreparedScan::new(&room_scan(&moved), &config);
         let guess = Pose2::new(-1.06, 0.54, -0.33);

@@ -22,7 +22,9 @@ pub fn normalize_log_weights(log_weights: &mut [f64]) -> Vec<f64> {
     let sum: f64 = log_weights.iter().map(|l| (l - max).exp()).sum();
     let ln_sum = sum.ln();
     let weights = log_weights.iter().map(|l| (l - max).exp() / sum).collect();
-    log_weights.iter_mut().for_each(|l| *l = (*l - max) - ln_sum);
+    log_weights
+        .iter_mut()
+        .for_each(|l| *l = (*l - max) - ln_sum);
     weights
 }
 

@@ -83,6 +83,10 @@ impl BeamModel {
     }
 }
 
+/// Largest |x| or |y| (metres) of a sensor pose that [`OccupancyGrid::insert_scan`]
+/// accepts.
+pub const MAX_COORDINATE: f64 = 1.0e6;
+
 /// Where one beam ends and whether it marks an obstacle there.
 #[derive(Clone, Copy, Debug)]
 struct BeamEnd {
@@ -100,6 +104,14 @@ impl OccupancyGrid {
         scan: &LaserScan,
         model: &BeamModel,
     ) -> usize {
+        // Poses this far out are corrupt input, not a robot: refuse them rather than
+        // allocate a grid the size of a continent.
+        if !(world_from_laser.is_finite()
+            && world_from_laser.x.abs() < MAX_COORDINATE
+            && world_from_laser.y.abs() < MAX_COORDINATE)
+        {
+            return 0;
+        }
         let origin = self.cell_from_world([world_from_laser.x, world_from_laser.y]);
         let mut ends: Vec<BeamEnd> = Vec::with_capacity(scan.ranges.len());
         let mut rect = CellRect {
@@ -115,17 +127,18 @@ impl OccupancyGrid {
                     (model.max_usable_range, false)
                 }
             } else if r.is_finite() && r as f64 >= scan.no_return_range {
-                (model.no_return_free_range.min(model.max_usable_range), false)
+                (
+                    model.no_return_free_range.min(model.max_usable_range),
+                    false,
+                )
             } else {
                 continue;
             };
             if reach <= 0.0 {
                 continue;
             }
-            let end_in_world = world_from_laser.transform_point([
-                reach * bearing.cos(),
-                reach * bearing.sin(),
-            ]);
+            let end_in_world =
+                world_from_laser.transform_point([reach * bearing.cos(), reach * bearing.sin()]);
             let cell = self.cell_from_world(end_in_world);
             rect = rect.union(&CellRect {
                 min: cell,
@@ -209,6 +222,21 @@ mod tests {
         assert_eq!(g.p_occupied(CellIndex { x: 31, y: 0 }), 0.5);
         let b = g.known_bounds().unwrap();
         assert!(b.max.x <= 30);
+    }
+
+    #[test]
+    fn absurd_poses_insert_nothing() {
+        let mut g = OccupancyGrid::new(0.1);
+        let s = scan(vec![1.0; 10]);
+        assert_eq!(
+            g.insert_scan(&Pose2::new(1e9, 0.0, 0.0), &s, &BeamModel::default()),
+            0
+        );
+        assert_eq!(
+            g.insert_scan(&Pose2::new(f64::NAN, 0.0, 0.0), &s, &BeamModel::default()),
+            0
+        );
+        assert_eq!(g.allocated_tiles(), 0);
     }
 
     #[test]

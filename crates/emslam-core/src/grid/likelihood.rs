@@ -10,7 +10,7 @@
 
 use super::OccupancyGrid;
 use super::cells::LogOdds;
-use super::tiles::CellIndex;
+use super::tiles::{CellIndex, TILE_SHIFT};
 
 /// The window search of [`OccupancyGrid::nearest_hit_sq`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -21,6 +21,15 @@ pub struct HitQuery {
     pub occupied_at: LogOdds,
     /// The cell in front counts as free at or below this log-odds.
     pub free_at: LogOdds,
+}
+
+/// `floor` for values well inside the `i32` range, without a libm call (the
+/// baseline x86-64 target has no rounding instruction, and this sits in the
+/// innermost loop of scan matching).
+#[inline(always)]
+pub(crate) fn floor_i32(v: f64) -> i32 {
+    let i = v as i32;
+    if (i as f64) > v { i - 1 } else { i }
 }
 
 impl OccupancyGrid {
@@ -36,36 +45,66 @@ impl OccupancyGrid {
         query: &HitQuery,
     ) -> Option<f64> {
         let res = self.resolution();
-        let c = self.cell_from_world(end_in_world);
+        let inv = 1.0 / res;
+        let (fx, fy) = (end_in_world[0] * inv, end_in_world[1] * inv);
+        let c = CellIndex {
+            x: floor_i32(fx),
+            y: floor_i32(fy),
+        };
+        // End point relative to the centre of its cell, in cells.
+        let (ox, oy) = (fx - c.x as f64 - 0.5, fy - c.y as f64 - 0.5);
         // The "free" probe: one and a half cells back along the beam.
-        let back = 1.5 * res;
-        let f = self.cell_from_world([
-            end_in_world[0] + back * toward_sensor[0],
-            end_in_world[1] + back * toward_sensor[1],
-        ]);
+        let f = CellIndex {
+            x: floor_i32(fx + 1.5 * toward_sensor[0]),
+            y: floor_i32(fy + 1.5 * toward_sensor[1]),
+        };
+        let w = query.window;
         let mut best = f64::INFINITY;
-        for dy in -query.window..=query.window {
-            for dx in -query.window..=query.window {
-                let cell = CellIndex {
-                    x: c.x + dx,
-                    y: c.y + dy,
-                };
-                if self.log_odds(cell) < query.occupied_at {
-                    continue;
+        let mut consider = |dx: i32, dy: i32, value: LogOdds| {
+            if value < query.occupied_at {
+                return;
+            }
+            let free = CellIndex {
+                x: f.x + dx,
+                y: f.y + dy,
+            };
+            if self.log_odds(free) > query.free_at {
+                return;
+            }
+            let d2 = (dx as f64 - ox).powi(2) + (dy as f64 - oy).powi(2);
+            best = best.min(d2);
+        };
+        let (t0, o0) = CellIndex {
+            x: c.x - w,
+            y: c.y - w,
+        }
+        .split();
+        let (t1, _) = CellIndex {
+            x: c.x + w,
+            y: c.y + w,
+        }
+        .split();
+        if t0 == t1 {
+            // The whole window sits in one tile (the common case): index it directly.
+            let tile = self.tiles.get(t0)?;
+            for dy in -w..=w {
+                let row = o0 + ((dy + w) << TILE_SHIFT) as usize;
+                for dx in -w..=w {
+                    consider(dx, dy, tile.cells[row + (dx + w) as usize]);
                 }
-                let free = CellIndex {
-                    x: f.x + dx,
-                    y: f.y + dy,
-                };
-                if self.log_odds(free) > query.free_at {
-                    continue;
+            }
+        } else {
+            for dy in -w..=w {
+                for dx in -w..=w {
+                    let v = self.log_odds(CellIndex {
+                        x: c.x + dx,
+                        y: c.y + dy,
+                    });
+                    consider(dx, dy, v);
                 }
-                let w = self.world_from_cell(cell);
-                let d2 = (w[0] - end_in_world[0]).powi(2) + (w[1] - end_in_world[1]).powi(2);
-                best = best.min(d2);
             }
         }
-        best.is_finite().then_some(best)
+        best.is_finite().then_some(best * res * res)
     }
 }
 
@@ -93,6 +132,18 @@ mod tests {
         assert!((d2.sqrt() - 0.12).abs() < 1e-9);
         // Seen from behind the wall, the free probe lands in unknown space: no match.
         assert!(g.nearest_hit_sq([1.15, 0.05], [1.0, 0.0], &q).is_none());
+        // Same answers where the window straddles tiles (column 63/64 boundary).
+        let mut h = OccupancyGrid::new(0.1);
+        for y in -5..5 {
+            h.set_log_odds(CellIndex { x: 64, y }, 60);
+            for x in 54..64 {
+                h.set_log_odds(CellIndex { x, y }, -60);
+            }
+        }
+        let d2 = h.nearest_hit_sq([6.33, 0.05], [-1.0, 0.0], &q).unwrap();
+        assert!((d2.sqrt() - 0.12).abs() < 1e-9);
+        let d2 = h.nearest_hit_sq([6.33, 0.0], [-1.0, 0.0], &q).unwrap();
+        assert!((d2 - (0.12f64.powi(2) + 0.05f64.powi(2))).abs() < 1e-9);
         // Far from anything: no match.
         assert!(g.nearest_hit_sq([5.0, 5.0], [-1.0, 0.0], &q).is_none());
     }

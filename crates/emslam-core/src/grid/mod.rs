@@ -101,8 +101,8 @@ impl OccupancyGrid {
     pub fn cell_from_world(&self, point_in_world: [f64; 2]) -> CellIndex {
         let inv = 1.0 / self.resolution;
         CellIndex {
-            x: (point_in_world[0] * inv).floor() as i32,
-            y: (point_in_world[1] * inv).floor() as i32,
+            x: likelihood::floor_i32(point_in_world[0] * inv),
+            y: likelihood::floor_i32(point_in_world[1] * inv),
         }
     }
 

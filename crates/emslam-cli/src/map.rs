@@ -1,0 +1,181 @@
+//! `emslam map`: a CARMEN log in, maps, a trajectory and a summary out.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+
+use emslam_core::Pose2;
+use emslam_io::carmen::{LaserLog, ReadOptions, read_log};
+use emslam_io::mapimage::{self, MapImage};
+use emslam_io::trajectory::{Stamped, write_trajectory};
+use emslam_slam::{MappingSession, RbpfConfig};
+
+use crate::util::{ensure_dir, peak_rss_bytes, write_json};
+
+/// Arguments of `emslam map`.
+#[derive(Args, Debug)]
+pub struct MapArgs {
+    /// The log: CARMEN text, gzip or bzip2 (detected from the content).
+    pub log: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of particles (overrides the configuration file).
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// Grid cell size in metres (overrides the configuration file).
+    #[arg(long)]
+    pub resolution: Option<f64>,
+    /// Seed of every random draw (overrides the configuration file).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// TOML file with `[motion]`, `[matcher]`, `[resampling]`, `[grid]`, `[update]`.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Skip malformed log lines (counted in the summary) instead of failing.
+    #[arg(long)]
+    pub skip_bad_lines: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Builds the filter configuration: defaults, then the file, then the flags.
+pub fn config_from(args: &MapArgs) -> anyhow::Result<RbpfConfig> {
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read configuration {}", path.display()))?;
+            RbpfConfig::from_toml_str(&text).with_context(|| format!("in {}", path.display()))?
+        }
+        None => RbpfConfig::default(),
+    };
+    if let Some(p) = args.particles {
+        config.particles = p;
+    }
+    if let Some(r) = args.resolution {
+        config.grid.resolution = r;
+    }
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    config
+        .validate()
+        .context("invalid command-line parameters")?;
+    Ok(config)
+}
+
+/// Runs `emslam map`.
+pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
+    let config = config_from(&args)?;
+    let started = Instant::now();
+    let options = ReadOptions {
+        skip_bad_lines: args.skip_bad_lines,
+        // The filter steps through scans in file order: intel's timestamps run
+        // backwards where its odometry does not (see ReadOptions::keep_file_order).
+        keep_file_order: true,
+        ..ReadOptions::default()
+    };
+    let log = read_log(&args.log, &options)?;
+    ensure_dir(&args.out)?;
+
+    let progress = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(log.lasers.len() as u64).with_style(
+            ProgressStyle::with_template(
+                "{spinner} mapping [{bar:40}] {pos}/{len} scans, {per_sec}, eta {eta} {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        )
+    };
+    let mut session = MappingSession::new(config.clone())?;
+    for (i, laser) in log.lasers.iter().enumerate() {
+        session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
+        if i % 64 == 0 {
+            progress.set_position(i as u64);
+            progress.set_message(format!("{} resamplings", session.stats().resamplings));
+        }
+    }
+    progress.finish_and_clear();
+    let mapping_s = started.elapsed().as_secs_f64();
+
+    let trajectory = session.corrected_trajectory();
+    let best = session
+        .filter()
+        .best()
+        .context("the log produced no filter update")?;
+    write_outputs(&args.out, &log, &trajectory, &best.grid)?;
+
+    let stats = session.stats();
+    let summary = json!({
+        "log": args.log.display().to_string(),
+        "emslam_version": env!("CARGO_PKG_VERSION"),
+        "seed": config.seed,
+        "threads": rayon::current_num_threads(),
+        "parameters": config,
+        "scans_read": log.lasers.len(),
+        "skipped_bad_lines": log.stats.skipped_bad,
+        "first_skipped_errors": log.stats.first_errors,
+        "unknown_messages": log.stats.unknown_messages,
+        "laser_messages_out_of_time_order": log.stats.reordered,
+        "updates": stats.updates,
+        "resamplings": stats.resamplings,
+        "match_evaluations": stats.match_evaluations,
+        "rejected_matches": stats.rejected_matches,
+        "best_particle": session.filter().best_index(),
+        "wall_time_s": started.elapsed().as_secs_f64(),
+        "mapping_time_s": mapping_s,
+        "peak_rss_bytes": peak_rss_bytes(),
+    });
+    write_json(&args.out.join("summary.json"), &summary)?;
+    if !args.quiet {
+        eprintln!(
+            "mapped {} scans ({} updates, {} resamplings) in {:.1} s; outputs in {}",
+            log.lasers.len(),
+            stats.updates,
+            stats.resamplings,
+            mapping_s,
+            args.out.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The map images and the trajectory, each written atomically.
+fn write_outputs(
+    out: &Path,
+    log: &LaserLog,
+    trajectory: &[Pose2],
+    grid: &emslam_core::OccupancyGrid,
+) -> anyhow::Result<()> {
+    let image: MapImage =
+        mapimage::image_from_grid(grid, 10).context("the best particle's map is empty")?;
+    mapimage::write_pgm_yaml(out, "map", &image)
+        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
+    let mut rgb = mapimage::rgb_from_image(&image);
+    let path: Vec<[f64; 2]> = trajectory.iter().map(|p| [p.x, p.y]).collect();
+    mapimage::draw_polyline(&mut rgb, &image, &path, [220, 30, 30]);
+    let png = out.join("map.png");
+    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
+        .with_context(|| format!("cannot write {}", png.display()))?;
+    let stamped: Vec<Stamped> = log
+        .lasers
+        .iter()
+        .zip(trajectory)
+        .map(|(l, p)| Stamped {
+            timestamp: l.timestamp,
+            pose: *p,
+        })
+        .collect();
+    let traj = out.join("trajectory.txt");
+    emslam_io::write_atomically(&traj, |w| write_trajectory(w, &stamped))
+        .with_context(|| format!("cannot write {}", traj.display()))?;
+    Ok(())
+}

@@ -131,10 +131,10 @@ impl Default for MatcherConfig {
             window: 1,
             linear_step: 0.05,
             angular_step: 0.05,
-            refinements: 5,
+            refinements: 3,
             heading_sweep: 3,
             beam_skip: 1,
-            min_point_spacing: 0.1,
+            min_point_spacing: 0.05,
             max_range: 30.0,
             minimum_score: 0.15,
             max_correction_linear: 0.3,
@@ -218,8 +218,8 @@ pub struct UpdateConfig {
 impl Default for UpdateConfig {
     fn default() -> Self {
         UpdateConfig {
-            linear: 0.5,
-            angular: 0.25,
+            linear: 0.3,
+            angular: 0.1,
         }
     }
 }

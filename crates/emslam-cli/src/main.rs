@@ -2,8 +2,11 @@
 //! configurations, call the libraries and report; no algorithm lives here.
 
 mod bench;
+mod demo;
 mod eval;
 mod map;
+mod mapscore;
+mod simulate;
 mod util;
 
 use std::process::ExitCode;
@@ -26,8 +29,13 @@ struct Cli {
 enum Command {
     /// Map a CARMEN log (plain, .gz or .bz2) with the particle filter.
     Map(map::MapArgs),
-    /// Score a trajectory against ground-truth relations (Kümmerle et al. 2009).
+    /// Score a trajectory against ground-truth relations (Kümmerle et al. 2009)
+    /// or a simulated truth, or a map against a simulated world.
     Eval(eval::EvalArgs),
+    /// Simulate a robot in a 2-D world: a CARMEN log with ground truth.
+    Simulate(simulate::SimulateArgs),
+    /// Simulate two laps of `loop`, map them and report how well it went.
+    Demo(demo::DemoArgs),
     /// Time `emslam map` over particle counts and resolutions.
     Bench(bench::BenchArgs),
 }
@@ -46,6 +54,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Map(args) => map::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
     }
 }

@@ -1,7 +1,11 @@
 //! End-to-end tests of the `emslam` binary: real logs (when the data is present),
-//! determinism across thread counts, and bad input that must fail cleanly.
+//! determinism across thread counts, bad input that must fail cleanly, and the
+//! simulator's logs, ground truth and demo.
 #![allow(missing_docs)]
 
 mod bad_input;
 mod common;
+mod demo;
+mod eval_truth;
 mod real_data;
+mod simulate;

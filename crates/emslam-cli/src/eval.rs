@@ -45,6 +45,9 @@ pub const DEFAULT_TOLERANCE_CELLS: f64 = 2.0;
 #[derive(Args, Debug)]
 #[command(
     group(ArgGroup::new("reference").args(["relations", "truth", "map"]).required(true).multiple(true)),
+    override_usage = "emslam eval TRAJECTORY RELATIONS [--json]\n       \
+        emslam eval TRAJECTORY --truth TRUTH [--map MAP --world WORLD [--align-map]] [OPTIONS]\n       \
+        emslam eval --map MAP --world WORLD [OPTIONS]",
     after_help = "\
 Modes:
   emslam eval TRAJECTORY RELATIONS          relative-pose error (Kuemmerle et al. 2009)
@@ -56,9 +59,9 @@ TRUEPOS lines; poses match when their timestamps are within 1e-4 s. WORLD is a
 built-in world (loop, rooms, circle, branches) or a scenario TOML file.
 
 Map scoring: every observed cell is judged at its centre. Within --tolerance cells
-(default 2) of a wall either label is accepted; elsewhere a cell the map calls occupied where
-the world is free, or free where the world is solid, is an error. The error rate is
-errors over observed cells. The map frame is taken as the world frame, which holds
+(default 2) of a wall either label is accepted; elsewhere a cell the map calls
+occupied where the world is free, or free where the world is solid, is an error.
+The error rate is errors over observed cells. The map frame is taken as the world frame, which holds
 for logs from `emslam simulate` (the filter's world frame is the odometry frame at
 the first scan, and the simulated odometry starts at the true pose); --align-map
 moves the map by the trajectory's alignment instead.

@@ -70,8 +70,8 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub laps: Option<u32>,
     /// Also write the world rasterised with cells of this size (metres) as a
-    /// map_server map `<stem>.world.pgm/.yaml`: walls occupied, reachable space
-    /// free, solid interiors unknown.
+    /// map_server map `<stem>.world.pgm/.yaml`: walls occupied, space on the
+    /// robot's side of them free, solid interiors unknown.
     #[arg(long, value_name = "METRES")]
     pub world_map: Option<f64>,
     /// Print nothing.

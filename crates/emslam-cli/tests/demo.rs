@@ -1,5 +1,7 @@
 //! `emslam demo`, shortened: every output, and a report that adds up.
 
+use emslam_io::trajectory::read_trajectory;
+
 use crate::common::{emslam, listing, stderr};
 
 #[test]
@@ -44,6 +46,16 @@ fn a_short_demo_writes_everything() {
     }
     // 40 s at 5 Hz: 201 scans, all of them in the trajectory; the outputs evaluate.
     assert!(report.contains("201 scans"), "{report}");
+    // The filter's world frame is the odometry frame at the first scan, which the
+    // simulator starts at the true pose: the map needs no alignment to the world.
+    let estimate = read_trajectory(&out.join("trajectory.txt")).unwrap();
+    let truth = read_trajectory(&out.join("loop.truth.txt")).unwrap();
+    assert_eq!(estimate.len(), 201);
+    let (e, t) = (estimate[0].pose, truth[0].pose);
+    assert!(
+        (e.x - t.x).abs() < 2e-6 && (e.y - t.y).abs() < 2e-6 && (e.theta - t.theta).abs() < 2e-6,
+        "{e:?} vs {t:?}"
+    );
     let o = emslam(&[
         "eval",
         out.join("trajectory.txt").to_str().unwrap(),

@@ -4,6 +4,7 @@
 mod bench;
 mod demo;
 mod eval;
+mod figure;
 mod map;
 mod mapscore;
 mod simulate;
@@ -38,6 +39,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Time `emslam map` over particle counts and resolutions.
     Bench(bench::BenchArgs),
+    /// The paper's experiments as PNG plots and CSV tables (consistency, limit,
+    /// resolution, alignment).
+    Figure(figure::FigureArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -57,6 +61,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Simulate(args) => simulate::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
+        Command::Figure(args) => figure::run(args),
     }
 }
 

@@ -7,5 +7,6 @@ mod bad_input;
 mod common;
 mod demo;
 mod eval_truth;
+mod figure;
 mod real_data;
 mod simulate;

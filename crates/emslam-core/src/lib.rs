@@ -13,6 +13,7 @@ pub mod expected;
 pub mod gaussian;
 pub mod grid;
 pub mod information;
+pub mod limit;
 pub mod motion;
 pub mod pose;
 pub mod scan;

@@ -1,0 +1,106 @@
+//! `emslam figure`: the figure data (the CSVs), checked against closed forms and
+//! against the paper's claims. The pictures are not compared.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::common::{emslam, stderr};
+
+/// Runs `emslam figure NAME` into a fresh directory and returns the CSV rows as
+/// header → column maps.
+fn figure(name: &str, dir: &Path) -> Vec<BTreeMap<String, String>> {
+    let out = emslam(&[
+        "figure",
+        name,
+        "--out",
+        dir.to_str().unwrap(),
+        "--seed",
+        "1",
+    ]);
+    assert!(
+        out.status.success(),
+        "figure {name} failed: {}",
+        stderr(&out)
+    );
+    assert!(dir.join(format!("{name}.png")).is_file());
+    let text = std::fs::read_to_string(dir.join(format!("{name}.csv"))).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+fn num(row: &BTreeMap<String, String>, key: &str) -> f64 {
+    row[key]
+        .parse()
+        .unwrap_or_else(|_| panic!("{key} = {} is not a number", row[key]))
+}
+
+#[test]
+fn consistency_matches_closed_forms() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows = figure("consistency", dir.path());
+    assert_eq!(rows.len(), 101 * 101);
+    let at = |p1: f64, p2: f64| {
+        rows.iter()
+            .find(|r| (num(r, "p1") - p1).abs() < 1e-9 && (num(r, "p2") - p2).abs() < 1e-9)
+            .unwrap()
+    };
+    // Contradictory particles: certain for the joint entropy, one full bit for the EM.
+    let r = at(0.0, 1.0);
+    assert_eq!(num(r, "joint_entropy_bits"), 0.0);
+    assert!((num(r, "expected_map_entropy_bits") - 1.0).abs() < 1e-9);
+    // H(0.1) = H(0.9) = 0.468996 bits; their average is 0.5 → 1 bit.
+    let r = at(0.1, 0.9);
+    assert!((num(r, "joint_entropy_bits") - 0.468_995_59).abs() < 1e-6);
+    assert!((num(r, "expected_map_entropy_bits") - 1.0).abs() < 1e-9);
+    for r in &rows {
+        let (j, e) = (
+            num(r, "joint_entropy_bits"),
+            num(r, "expected_map_entropy_bits"),
+        );
+        // Agreeing particles: both terms equal; otherwise the EM term is larger
+        // (concavity of H), never smaller.
+        if (num(r, "p1") - num(r, "p2")).abs() < 1e-12 {
+            assert!((j - e).abs() < 1e-9, "{r:?}");
+        }
+        assert!(e >= j - 1e-9, "{r:?}");
+    }
+}
+
+#[test]
+fn limit_converges_to_eq_15() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows = figure("limit", dir.path());
+    let mut cells: Vec<f64> = rows.iter().map(|r| num(r, "cell_size_m")).collect();
+    cells.sort_by(|a, b| b.total_cmp(a));
+    cells.dedup();
+    let rms = |h: f64| {
+        let e: Vec<f64> = rows
+            .iter()
+            .filter(|r| num(r, "cell_size_m") == h)
+            .map(|r| num(r, "error_bits"))
+            .collect();
+        (e.iter().map(|e| e * e).sum::<f64>() / e.len() as f64).sqrt()
+    };
+    // The error of one case changes sign with the lattice (which cell centres fall
+    // inside the disc), so the monotone trend is checked on the RMS over the six
+    // (R, σ) cases: it falls at each of the last four refinements (0.04 → 0.0025 m).
+    let tail: Vec<f64> = cells[cells.len() - 5..].iter().map(|&h| rms(h)).collect();
+    for w in tail.windows(2) {
+        assert!(w[1] < w[0], "RMS error does not fall: {tail:?}");
+    }
+    // At the finest cell (0.0025 m) every case is within 2·10⁻⁵ bits of eq. (15).
+    let finest = cells[cells.len() - 1];
+    for r in rows.iter().filter(|r| num(r, "cell_size_m") == finest) {
+        assert!(num(r, "error_bits").abs() < 2e-5, "{r:?}");
+        assert!(num(r, "limit_error_estimate_bits") < 1e-11, "{r:?}");
+    }
+}

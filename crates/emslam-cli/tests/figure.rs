@@ -104,3 +104,91 @@ fn limit_converges_to_eq_15() {
         assert!(num(r, "limit_error_estimate_bits") < 1e-11, "{r:?}");
     }
 }
+
+#[test]
+fn resolution_mi_is_flat_while_entropy_grows() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows = figure("resolution", dir.path());
+    for insertion in ["beams", "swept"] {
+        let of: Vec<_> = rows
+            .iter()
+            .filter(|r| r["insertion"] == insertion)
+            .collect();
+        assert_eq!(of.len(), 10);
+        // Rows go from coarse to fine cells; H over the bounding rectangle grows at
+        // every refinement (roughly fourfold), whatever the insertion.
+        for w in of.windows(2) {
+            assert!(num(w[0], "cell_size_m") > num(w[1], "cell_size_m"));
+            assert!(
+                num(w[1], "entropy_bits") > 2.0 * num(w[0], "entropy_bits"),
+                "{insertion}: {:?} → {:?}",
+                w[0],
+                w[1]
+            );
+        }
+    }
+    // Property (iii) with the swept-area model: MI stays within ±2 % of its mean for
+    // every cell size ≤ 0.1 m (0.08 … 0.0025 m).
+    let fine: Vec<f64> = rows
+        .iter()
+        .filter(|r| r["insertion"] == "swept" && num(r, "cell_size_m") <= 0.1)
+        .map(|r| num(r, "mi_bits"))
+        .collect();
+    let mean = fine.iter().sum::<f64>() / fine.len() as f64;
+    for m in &fine {
+        assert!(
+            (m / mean - 1.0).abs() < 0.02,
+            "MI {m} vs mean {mean}: {fine:?}"
+        );
+    }
+    // One traced line per beam updates a fine cell once per crossing beam at most,
+    // so its MI falls towards the information of a single free update,
+    // 1 − H(0.4) ≈ 0.03 bits: the model, not the measure, breaks property (iii).
+    let beams_finest = rows
+        .iter()
+        .filter(|r| r["insertion"] == "beams")
+        .map(|r| num(r, "mi_bits"))
+        .next_back()
+        .unwrap();
+    assert!(beams_finest < 0.1, "{beams_finest}");
+}
+
+#[test]
+fn alignment_peaks_at_zero_error_and_sharper_for_smaller_sigma() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows = figure("alignment", dir.path());
+    let at = |sigma: f64, axis: &str, error: f64| {
+        rows.iter()
+            .find(|r| {
+                num(r, "sigma_m") == sigma
+                    && r["axis"] == axis
+                    && (num(r, "error") - error).abs() < 1e-9
+            })
+            .map(|r| num(r, "mi_mean_bits"))
+            .unwrap()
+    };
+    let sigmas = [0.005, 0.02, 0.05];
+    for axis in ["theta_deg", "x_m", "y_m"] {
+        for &s in &sigmas {
+            let zero = at(s, axis, 0.0);
+            for r in rows
+                .iter()
+                .filter(|r| num(r, "sigma_m") == s && r["axis"] == axis)
+            {
+                if num(r, "error") != 0.0 {
+                    assert!(num(r, "mi_mean_bits") < zero, "{r:?} vs {zero}");
+                }
+            }
+        }
+        // Sharper for smaller σ: the drop from the peak at a given error is larger.
+        let e = if axis == "theta_deg" { 2.0 } else { 0.1 };
+        let drops: Vec<f64> = sigmas
+            .iter()
+            .map(|&s| at(s, axis, 0.0) - (at(s, axis, e) + at(s, axis, -e)) / 2.0)
+            .collect();
+        assert!(
+            drops[0] > drops[1] && drops[1] > drops[2],
+            "{axis}: {drops:?}"
+        );
+    }
+}

@@ -25,16 +25,23 @@ pub const CELL_SIZE: f64 = 0.02;
 /// Scans per place and repetition.
 pub const SCANS_PER_PLACE: usize = 4;
 /// Independent repetitions (new offsets and noise) per place.
-pub const REPETITIONS: usize = 3;
+pub const REPETITIONS: usize = 2;
+/// Range of the simulated laser, metres: the rooms and the corridor next to them,
+/// which keeps the swept area (and the time) small.
+pub const MAX_RANGE: f64 = 8.0;
 /// Largest true offset of a scan from its place: metres, radians.
 pub const TRUE_OFFSET: (f64, f64) = (0.1, 0.05);
-/// Orientation errors, degrees.
+/// Orientation errors, degrees: dense near zero, where the peak is.
 pub fn orientation_errors_deg() -> Vec<f64> {
-    (-10..=10).map(f64::from).collect()
+    vec![
+        -10.0, -8.0, -6.0, -4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0,
+    ]
 }
-/// Position errors, metres.
+/// Position errors, metres: dense near zero, where the peak is.
 pub fn position_errors_m() -> Vec<f64> {
-    (-10..=10).map(|k| f64::from(k) * 0.05).collect()
+    vec![
+        -0.5, -0.4, -0.3, -0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5,
+    ]
 }
 
 /// Which component of the pose is wrong.
@@ -88,6 +95,8 @@ fn scan_sets(seed: u64, sigma: f64) -> anyhow::Result<Vec<Vec<(Pose2, LaserScan)
         fov_rad: std::f64::consts::TAU,
         beams: 360,
         range_sigma: sigma,
+        max_range: MAX_RANGE,
+        no_return_value: MAX_RANGE,
         ..LaserConfig::default()
     };
     let mut sets = Vec::new();
@@ -123,7 +132,7 @@ fn fused_mi(set: &[(Pose2, LaserScan)], axis: ErrorAxis, error: f64, model: &Bea
         } else {
             axis.apply(*pose, error)
         };
-        grid.insert_scan(&inserted, scan, model);
+        grid.insert_scan_swept(&inserted, scan, model);
     }
     grid_information(&grid, EntropyRegion::AllocatedTiles).mean_information
 }

@@ -158,6 +158,8 @@ fn draw_panel<DB: DrawingBackend>(
                 .label_style(("sans-serif", 14))
                 .axis_desc_style(("sans-serif", 16))
                 .light_line_style(RGBColor(235, 235, 235))
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
                 .draw()
                 .map_err(plot_error)?;
             for s in &panel.series {
@@ -219,6 +221,21 @@ fn draw_panel<DB: DrawingBackend>(
         ),
     }
     Ok(())
+}
+
+/// A tick label: plain for moderate values, scientific for very large or small ones.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        format!("{v:.0e}")
+    } else {
+        // Up to four significant digits, without trailing zeros.
+        let s = format!("{v:.4}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    }
 }
 
 /// A scalar field on a square lattice for [`heat_maps`]: `values[j * n + i]` at

@@ -24,9 +24,34 @@ pub const SCANS: usize = 20;
 /// Range noise of the simulated laser, metres.
 pub const RANGE_SIGMA: f64 = 0.01;
 
+/// How scans are fused into the grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Insertion {
+    /// `OccupancyGrid::insert_scan`: one traced line per beam (the filter's model).
+    Beams,
+    /// `OccupancyGrid::insert_scan_swept`: every cell of the swept area once per scan
+    /// (the paper's/MRPT's model).
+    Swept,
+}
+
+impl Insertion {
+    /// Both, in the order of the CSV.
+    pub const ALL: [Insertion; 2] = [Insertion::Beams, Insertion::Swept];
+
+    /// Name in the CSV and the legend.
+    pub fn name(self) -> &'static str {
+        match self {
+            Insertion::Beams => "beams",
+            Insertion::Swept => "swept",
+        }
+    }
+}
+
 /// One grid of the figure.
 #[derive(Clone, Copy, Debug)]
 pub struct ResolutionRow {
+    /// How the scans were fused.
+    pub insertion: Insertion,
     /// Cell side, metres.
     pub cell_size: f64,
     /// `MI`, bits per observed cell.
@@ -90,12 +115,19 @@ pub fn compute(seed: u64) -> anyhow::Result<Vec<ResolutionRow>> {
     use rayon::prelude::*;
     let scans = scans(seed)?;
     let model = BeamModel::default();
-    Ok(CELL_SIZES
+    let jobs: Vec<(Insertion, f64)> = Insertion::ALL
+        .iter()
+        .flat_map(|&i| CELL_SIZES.iter().map(move |&h| (i, h)))
+        .collect();
+    Ok(jobs
         .par_iter()
-        .map(|&h| {
+        .map(|&(insertion, h)| {
             let mut grid = OccupancyGrid::new(h);
             for (pose, scan) in &scans {
-                grid.insert_scan(pose, scan, &model);
+                match insertion {
+                    Insertion::Beams => grid.insert_scan(pose, scan, &model),
+                    Insertion::Swept => grid.insert_scan_swept(pose, scan, &model),
+                };
             }
             let region = match grid.known_bounds() {
                 Some(r) => EntropyRegion::Rect(r),
@@ -103,6 +135,7 @@ pub fn compute(seed: u64) -> anyhow::Result<Vec<ResolutionRow>> {
             };
             let info = grid_information(&grid, region);
             ResolutionRow {
+                insertion,
                 cell_size: h,
                 mean_information: info.mean_information,
                 entropy_bits: info.entropy_bits,
@@ -115,10 +148,15 @@ pub fn compute(seed: u64) -> anyhow::Result<Vec<ResolutionRow>> {
 }
 
 /// `|MI(a) − MI(b)| / MI(b)` in per cent, for the rows at cell sizes `a` and `b`.
-pub fn relative_change_percent(rows: &[ResolutionRow], a: f64, b: f64) -> Option<f64> {
+pub fn relative_change_percent(
+    rows: &[ResolutionRow],
+    insertion: Insertion,
+    a: f64,
+    b: f64,
+) -> Option<f64> {
     let at = |h: f64| {
         rows.iter()
-            .find(|r| (r.cell_size - h).abs() < 1e-12)
+            .find(|r| r.insertion == insertion && (r.cell_size - h).abs() < 1e-12)
             .map(|r| r.mean_information)
     };
     Some(100.0 * (at(a)? - at(b)?).abs() / at(b)?)
@@ -130,7 +168,8 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
         .iter()
         .map(|r| {
             format!(
-                "{},{:.9},{:.6},{:.6},{},{}",
+                "{},{},{:.9},{:.6},{:.6},{},{}",
+                r.insertion.name(),
                 r.cell_size,
                 r.mean_information,
                 r.entropy_bits,
@@ -141,9 +180,28 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
         })
         .collect();
     out.csv(
-        "cell_size_m,mi_bits,entropy_bits,information_bits,observed_cells,region_cells",
+        "insertion,cell_size_m,mi_bits,entropy_bits,information_bits,observed_cells,region_cells",
         &lines,
     )?;
+    let curves = |value: fn(&ResolutionRow) -> f64| -> Vec<Series> {
+        Insertion::ALL
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| Series {
+                label: match i {
+                    Insertion::Beams => "one line per beam (insert_scan)".into(),
+                    Insertion::Swept => "swept area (insert_scan_swept)".into(),
+                },
+                points: rows
+                    .iter()
+                    .filter(|r| r.insertion == i)
+                    .map(|r| (r.cell_size, value(r)))
+                    .collect(),
+                color: k,
+                dashed: false,
+            })
+            .collect()
+    };
     let panels = [
         Panel {
             title: format!("Mean information MI, {SCANS} scans in rooms"),
@@ -151,15 +209,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
             y_label: "MI (bits/cell)".into(),
             log_x: true,
             log_y: false,
-            series: vec![Series {
-                label: "MI".into(),
-                points: rows
-                    .iter()
-                    .map(|r| (r.cell_size, r.mean_information))
-                    .collect(),
-                color: 0,
-                dashed: false,
-            }],
+            series: curves(|r| r.mean_information),
         },
         Panel {
             title: "Map entropy H over the bounding rectangle".into(),
@@ -167,25 +217,34 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
             y_label: "H (bits)".into(),
             log_x: true,
             log_y: true,
-            series: vec![Series {
-                label: "H".into(),
-                points: rows.iter().map(|r| (r.cell_size, r.entropy_bits)).collect(),
-                color: 1,
-                dashed: false,
-            }],
+            series: curves(|r| r.entropy_bits),
         },
     ];
     out.png(&line_charts(&panels, 2, (640, 480))?)?;
-    let change = relative_change_percent(&rows, 0.01, 0.08).unwrap_or(f64::NAN);
-    let first = rows[0];
-    let last = rows[rows.len() - 1];
-    Ok(format!(
-        "resolution: MI {:.4} at {} m … {:.4} at {} m; MI(0.01 m) vs MI(0.08 m) differ by {change:.2} %; H {:.3e} → {:.3e} bits",
-        first.mean_information,
-        first.cell_size,
-        last.mean_information,
-        last.cell_size,
-        first.entropy_bits,
-        last.entropy_bits
-    ))
+    let mut summary = String::from("resolution:");
+    for i in Insertion::ALL {
+        let of: Vec<&ResolutionRow> = rows.iter().filter(|r| r.insertion == i).collect();
+        let (first, last) = (of[0], of[of.len() - 1]);
+        let change = relative_change_percent(&rows, i, 0.01, 0.08).unwrap_or(f64::NAN);
+        let band = of
+            .iter()
+            .filter(|r| r.cell_size <= 0.1)
+            .map(|r| r.mean_information)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), m| {
+                (a.min(m), b.max(m))
+            });
+        summary.push_str(&format!(
+            " [{}] MI {:.4} at {} m … {:.4} at {} m, MI in [{:.4}, {:.4}] for cells ≤ 0.1 m, MI(0.01 m) vs MI(0.08 m) {change:.1} %; H {:.3e} → {:.3e} bits.",
+            i.name(),
+            first.mean_information,
+            first.cell_size,
+            last.mean_information,
+            last.cell_size,
+            band.0,
+            band.1,
+            first.entropy_bits,
+            last.entropy_bits
+        ));
+    }
+    Ok(summary)
 }

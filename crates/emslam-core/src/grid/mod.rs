@@ -3,7 +3,8 @@
 //! The grid is split by concern, as MRPT splits `COccupancyGridMap2D`:
 //! [`cells`] (the cell type and its tables), [`tiles`] (COW storage that grows in
 //! any direction), [`raycast`] (integer ray traversal), [`insert`] (the inverse
-//! sensor model of a laser beam, fused with eq. (3) of the paper) and
+//! sensor model of a laser beam, fused with eq. (3) of the paper), [`swept`] (the
+//! same model over the whole area a scan sweeps, once per cell) and
 //! [`likelihood`] (what a scan matcher reads).
 //!
 //! Cloning an [`OccupancyGrid`] is cheap: it copies a small array of `Arc`s. A
@@ -14,6 +15,7 @@ pub mod cells;
 pub mod insert;
 pub mod likelihood;
 pub mod raycast;
+pub mod swept;
 pub mod tiles;
 
 use std::sync::Arc;

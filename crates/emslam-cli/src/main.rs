@@ -5,8 +5,10 @@ mod bench;
 mod demo;
 mod eval;
 mod figure;
+mod info;
 mod map;
 mod mapscore;
+mod metrics;
 mod simulate;
 mod util;
 
@@ -39,6 +41,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Time `emslam map` over particle counts and resolutions.
     Bench(bench::BenchArgs),
+    /// Entropy, information, mean information and observed area of a map file
+    /// (map_server YAML + PGM, or PNG with a sidecar YAML).
+    Info(info::InfoArgs),
     /// The paper's experiments as PNG plots and CSV tables (consistency, limit,
     /// resolution, alignment).
     Figure(figure::FigureArgs),
@@ -61,6 +66,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Simulate(args) => simulate::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
+        Command::Info(args) => info::run(args),
         Command::Figure(args) => figure::run(args),
     }
 }

@@ -1,4 +1,5 @@
-//! `emslam map`: a CARMEN log in, maps, a trajectory and a summary out.
+//! `emslam map`: a CARMEN log in, maps, a trajectory and a summary out, with the
+//! uncertainty measures of every update ([`crate::metrics`]) alongside.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -15,6 +16,7 @@ use emslam_io::mapimage::{self, MapImage};
 use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_slam::{MappingSession, RbpfConfig};
 
+use crate::metrics::MetricsRecorder;
 use crate::util::{ensure_dir, peak_rss_bytes, write_json};
 
 /// Arguments of `emslam map`.
@@ -43,6 +45,14 @@ pub struct MapArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Compute the uncertainty measures (EMI, EMMI, joint and path entropies, N_eff,
+    /// particle area) every K filter updates into metrics.csv and uncertainty.png;
+    /// 0 turns them off.
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub metrics_every: usize,
+    /// Write the expected map as em_XXXXX.png every K filter updates (0: never).
+    #[arg(long, value_name = "K", default_value_t = 0)]
+    pub em_snapshots: usize,
 }
 
 /// Builds the filter configuration: defaults, then the file, then the flags.
@@ -96,8 +106,10 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         )
     };
     let mut session = MappingSession::new(config.clone())?;
+    let mut metrics = MetricsRecorder::new(&args.out, args.metrics_every, args.em_snapshots);
     for (i, laser) in log.lasers.iter().enumerate() {
-        session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
+        let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
+        metrics.after_scan(session.filter(), i, laser, &report)?;
         if i % 64 == 0 {
             progress.set_position(i as u64);
             progress.set_message(format!("{} resamplings", session.stats().resamplings));
@@ -112,6 +124,7 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         .best()
         .context("the log produced no filter update")?;
     write_outputs(&args.out, &log, &trajectory, &best.grid)?;
+    let measures = metrics.finish(session.filter())?;
 
     let stats = session.stats();
     let summary = json!({
@@ -133,6 +146,8 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         "wall_time_s": started.elapsed().as_secs_f64(),
         "mapping_time_s": mapping_s,
         "peak_rss_bytes": peak_rss_bytes(),
+        "uncertainty": measures,
+        "metrics_time_s": measures["metrics_time_s"],
     });
     write_json(&args.out.join("summary.json"), &summary)?;
     if !args.quiet {

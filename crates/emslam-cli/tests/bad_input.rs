@@ -86,11 +86,15 @@ fn skip_bad_lines_counts_them() {
     assert_eq!(
         listing(&out),
         [
+            "expected_map.png",
+            "expected_map.yaml",
             "map.pgm",
             "map.png",
             "map.yaml",
+            "metrics.csv",
             "summary.json",
-            "trajectory.txt"
+            "trajectory.txt",
+            "uncertainty.png"
         ]
     );
 }

@@ -1,6 +1,7 @@
 //! End-to-end tests of the `emslam` binary: real logs (when the data is present),
 //! determinism across thread counts, bad input that must fail cleanly, and the
-//! simulator's logs, ground truth and demo.
+//! simulator's logs, ground truth and demo, and the uncertainty measures
+//! (`metrics.csv`, `emslam info`).
 #![allow(missing_docs)]
 
 mod bad_input;
@@ -10,3 +11,4 @@ mod eval_truth;
 mod figure;
 mod real_data;
 mod simulate;
+mod uncertainty;

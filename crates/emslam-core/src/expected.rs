@@ -19,6 +19,12 @@
 //! the leading 0.5, and it makes unknown cells come out as exactly 0.5 rather than a
 //! sum of rounded halves.
 //!
+//! The same pass measures each expected-map cell as it computes it, so
+//! [`expected_map_summary`] gives the EMI, EMMI and `N_obs` (and, from the same cells,
+//! the weighted information `Σᵢ wᵢ I(mᵢ)` of the particles' own maps, the map term of
+//! the joint entropy) without storing the expected map or reading it again; a filter
+//! can afford that at every step. [`expected_map_with_summary`] does both.
+//!
 //! [`expected_map_dense`] is the textbook loop, particles × cells over the bounding
 //! rectangle of all maps, kept as the baseline of the benchmark and as a cross-check
 //! in tests (both agree to 10⁻⁶).
@@ -36,7 +42,10 @@ use crate::OccupancyGrid;
 use crate::grid::CellRect;
 use crate::grid::cells::p_occupied_table;
 use crate::grid::tiles::{CellIndex, TILE_CELLS, TILE_SIDE, Tile, TileIndex};
-use crate::information::{EntropyRegion, GridInformation, information_over};
+use crate::information::{
+    CellSums, EntropyMemo, EntropyRegion, GridInformation, OBSERVED_TOLERANCE, entropy_table_bits,
+    information_over,
+};
 
 /// Why a set of weights cannot be normalised into a probability distribution.
 #[derive(Clone, Debug, PartialEq)]
@@ -281,6 +290,103 @@ struct TileJob<'a> {
     groups: Vec<(&'a Tile, f64)>,
 }
 
+/// What one pass over the distinct tiles tells about a particle set: the information
+/// figures of its expected map and the weighted mean information of the particles'
+/// own maps, without necessarily storing the expected map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExpectedMapSummary {
+    /// `H`, `I`, `MI`, `N_obs` of the expected map, `H` over the cells of its tiles
+    /// (every tile a particle with non-zero weight allocated): `information_bits` is
+    /// the EMI and `mean_information` the EMMI. The same figures (to rounding; the
+    /// counts exactly) as [`ExpectedMap::information`] with
+    /// [`EntropyRegion::AllocatedTiles`].
+    pub information: GridInformation,
+    /// `Σᵢ wᵢ I(mᵢ)` (weights normalised), bits: the particles' own map information,
+    /// weighted. Over the expected map's tiles `R`, `Σᵢ wᵢ H(mᵢ) = |R| − Σᵢ wᵢ I(mᵢ)`,
+    /// which is the map term of the joint entropy (eq. 11) at no extra pass.
+    pub weighted_particle_information_bits: f64,
+    /// The work done.
+    pub stats: ExpectedMapStats,
+}
+
+/// The tiles' jobs of an expected map: for every tile index held by a particle with
+/// non-zero weight, its distinct tiles with their summed weights.
+fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, ExpectedMapStats) {
+    let mut references: Vec<(TileIndex, usize, &'a Arc<Tile>)> = Vec::new();
+    for (i, grid) in grids.iter().enumerate() {
+        if w[i] > 0.0 {
+            references.extend(grid.tiles().map(|(t, tile)| (t, i, tile)));
+        }
+    }
+    // (tile index, particle) is unique, so the order is total and deterministic; the
+    // pointer addresses (which vary between runs) never decide an order.
+    references.sort_unstable_by_key(|&(t, i, _)| (t, i));
+
+    let mut jobs: Vec<TileJob<'a>> = Vec::new();
+    for &(index, particle, tile) in &references {
+        if jobs.last().is_none_or(|j| j.index != index) {
+            jobs.push(TileJob {
+                index,
+                groups: Vec::new(),
+            });
+        }
+        let job = jobs.last_mut().unwrap_or_else(|| unreachable!());
+        // Few distinct tiles live at one index, so a linear search beats hashing.
+        match job
+            .groups
+            .iter_mut()
+            .find(|(g, _)| std::ptr::eq(*g, Arc::as_ptr(tile)))
+        {
+            Some((_, weight)) => *weight += w[particle],
+            None => job.groups.push((&**tile, w[particle])),
+        }
+    }
+    let distinct_tiles_visited = jobs.iter().map(|j| j.groups.len()).sum();
+    let stats = ExpectedMapStats {
+        distinct_tiles_visited,
+        tile_references: references.len(),
+        cells_visited: (distinct_tiles_visited * TILE_CELLS) as u64,
+    };
+    (jobs, stats)
+}
+
+/// One stored tile of an expected map.
+type EmTile = Box<[f32; TILE_CELLS]>;
+
+/// Runs the tile kernel over every job (in parallel; results in job order) and
+/// combines the sums in job order, so the figures do not depend on the threads.
+fn run_jobs(
+    jobs: &[TileJob<'_>],
+    stats: ExpectedMapStats,
+    resolution: f64,
+    materialize: bool,
+) -> (Vec<(TileIndex, EmTile)>, ExpectedMapSummary) {
+    let outcomes: Vec<(Option<EmTile>, TileOutcome)> = jobs
+        .par_iter()
+        .map_init(EntropyMemo::new, |memo, job| {
+            let mut out = materialize.then(zeroed_tile);
+            let outcome = expected_tile(&job.groups, out.as_deref_mut(), memo);
+            (out, outcome)
+        })
+        .collect();
+    let mut em = CellSums::default();
+    let mut particle_information = 0.0;
+    let mut tiles = Vec::with_capacity(if materialize { jobs.len() } else { 0 });
+    for (job, (out, outcome)) in jobs.iter().zip(outcomes) {
+        em.add(&outcome.em);
+        particle_information += outcome.particle_information_bits;
+        if let Some(tile) = out {
+            tiles.push((job.index, tile));
+        }
+    }
+    let summary = ExpectedMapSummary {
+        information: em.into_information(resolution),
+        weighted_particle_information_bits: particle_information,
+        stats,
+    };
+    (tiles, summary)
+}
+
 /// Builds the expected map of particle grids with (unnormalised) weights, reading each
 /// distinct tile once.
 ///
@@ -305,106 +411,202 @@ pub fn expected_map(
     grids: &[&OccupancyGrid],
     weights: &[f64],
 ) -> Result<(ExpectedMap, ExpectedMapStats), ExpectedMapError> {
-    let w = check_inputs(grids, weights)?;
-
-    let mut references: Vec<(TileIndex, usize, &Arc<Tile>)> = Vec::new();
-    for (i, grid) in grids.iter().enumerate() {
-        if w[i] > 0.0 {
-            references.extend(grid.tiles().map(|(t, tile)| (t, i, tile)));
-        }
-    }
-    // (tile index, particle) is unique, so the order is total and deterministic; the
-    // pointer addresses (which vary between runs) never decide an order.
-    references.sort_unstable_by_key(|&(t, i, _)| (t, i));
-
-    let mut jobs: Vec<TileJob<'_>> = Vec::new();
-    for &(index, particle, tile) in &references {
-        if jobs.last().is_none_or(|j| j.index != index) {
-            jobs.push(TileJob {
-                index,
-                groups: Vec::new(),
-            });
-        }
-        let job = jobs.last_mut().unwrap_or_else(|| unreachable!());
-        // Few distinct tiles live at one index, so a linear search beats hashing.
-        match job
-            .groups
-            .iter_mut()
-            .find(|(g, _)| std::ptr::eq(*g, Arc::as_ptr(tile)))
-        {
-            Some((_, weight)) => *weight += w[particle],
-            None => job.groups.push((&**tile, w[particle])),
-        }
-    }
-
-    let distinct_tiles_visited = jobs.iter().map(|j| j.groups.len()).sum();
-    let stats = ExpectedMapStats {
-        distinct_tiles_visited,
-        tile_references: references.len(),
-        cells_visited: (distinct_tiles_visited * TILE_CELLS) as u64,
-    };
-    let tiles: BTreeMap<TileIndex, Box<[f32; TILE_CELLS]>> = jobs
-        .par_iter()
-        .map(|job| (job.index, expected_tile(&job.groups)))
-        .collect::<Vec<_>>()
-        .into_iter()
-        .collect();
-    Ok((
-        ExpectedMap {
-            resolution: grids[0].resolution(),
-            tiles,
-        },
-        stats,
-    ))
+    expected_map_with_summary(grids, weights).map(|(em, summary)| (em, summary.stats))
 }
 
-/// `0.5 + Σ_g W_g (p_g − 0.5)` for every cell of one tile index.
+/// [`expected_map`] together with its [`ExpectedMapSummary`], from the same pass.
+pub fn expected_map_with_summary(
+    grids: &[&OccupancyGrid],
+    weights: &[f64],
+) -> Result<(ExpectedMap, ExpectedMapSummary), ExpectedMapError> {
+    let w = check_inputs(grids, weights)?;
+    let resolution = grids[0].resolution();
+    let (jobs, stats) = tile_jobs(grids, &w);
+    let (tiles, summary) = run_jobs(&jobs, stats, resolution, true);
+    let em = ExpectedMap {
+        resolution,
+        tiles: tiles.into_iter().collect(),
+    };
+    Ok((em, summary))
+}
+
+/// The [`ExpectedMapSummary`] of particle grids (EMI, EMMI, `N_obs`, and the
+/// weighted information of the particles' maps) without storing the expected map:
+/// each expected-map cell is measured as it is computed. Same inputs and errors as
+/// [`expected_map`].
+///
+/// # Example
+/// ```
+/// use emslam_core::OccupancyGrid;
+/// use emslam_core::expected::{expected_map, expected_map_summary};
+/// use emslam_core::grid::tiles::CellIndex;
+/// use emslam_core::information::EntropyRegion;
+/// let mut a = OccupancyGrid::new(0.05);
+/// a.set_log_odds(CellIndex { x: 0, y: 0 }, 90);
+/// let mut b = a.clone();
+/// b.set_log_odds(CellIndex { x: 1, y: 0 }, -90);
+/// let s = expected_map_summary(&[&a, &b], &[1.0, 3.0]).unwrap();
+/// let (em, _) = expected_map(&[&a, &b], &[1.0, 3.0]).unwrap();
+/// let stored = em.information(EntropyRegion::AllocatedTiles);
+/// assert!((s.information.information_bits - stored.information_bits).abs() < 1e-9);
+/// assert_eq!(s.information.observed_cells, 2);
+/// ```
+pub fn expected_map_summary(
+    grids: &[&OccupancyGrid],
+    weights: &[f64],
+) -> Result<ExpectedMapSummary, ExpectedMapError> {
+    let w = check_inputs(grids, weights)?;
+    let (jobs, stats) = tile_jobs(grids, &w);
+    Ok(run_jobs(&jobs, stats, grids[0].resolution(), false).1)
+}
+
+/// What [`expected_tile`] adds up for one tile index.
+struct TileOutcome {
+    /// Sums over the expected map's cells of this tile.
+    em: CellSums,
+    /// `Σ_g W_g I(tile_g)`, bits.
+    particle_information_bits: f64,
+}
+
+/// Information of every cell value (`1 − H`, bits; 0 for unknown), index =
+/// `value as u8`.
+static INFORMATION_BITS: LazyLock<[f64; 256]> = LazyLock::new(|| {
+    let h = entropy_table_bits();
+    std::array::from_fn(|v| 1.0 - h[v])
+});
+
+/// The expected map over one tile index, `0.5 + Σ_g W_g (p_g − 0.5)` for every cell,
+/// measured as it is computed (and stored in `out`, if given).
 ///
 /// The distinct tiles at one index are mostly copies of one ancestor that differ in
 /// the cells their particles rewrote since. So each tile is compared with the first
 /// one, `r`, a chunk of cells at a time (a cheap comparison of a few bytes): where a
 /// chunk equals `r`'s, its weight is only added to that chunk's weight on `r`, and the
 /// table look-ups for those cells are made once, at the end, for all such tiles
-/// together; only differing chunks are looked up tile by tile. Every term is added in a
-/// fixed order (tiles in particle order), so the result does not depend on who runs it.
-fn expected_tile(groups: &[(&Tile, f64)]) -> Box<[f32; TILE_CELLS]> {
+/// together; only differing chunks are looked up tile by tile. Tiles are read one
+/// after the other, front to back, which is what the hardware prefetches best (the
+/// tiles of a filter's particles do not fit in the L2 cache). A chunk where no tile
+/// differs from `r` and the weights sum to 1 is `r` itself, whose cell entropies come
+/// from the table, and a chunk unknown in every tile is skipped. Every term is added
+/// in a fixed order (tiles in particle order), so the result does not depend on who
+/// runs it; the cell values are bitwise those of the stored map, and the sums agree
+/// with a separate pass over it to rounding (they are added lane by lane).
+fn expected_tile(
+    groups: &[(&Tile, f64)],
+    mut out: Option<&mut [f32; TILE_CELLS]>,
+    memo: &mut EntropyMemo,
+) -> TileOutcome {
     const LANES: usize = 8;
     const CHUNKS: usize = TILE_CELLS / LANES;
+    const ROW: usize = TILE_SIDE as usize;
+    const ROW_CHUNKS: usize = ROW / LANES;
     let centred = &*CENTRED_P;
-    let Some(&(reference, reference_weight)) = groups.first() else {
-        return Box::new([0.5; TILE_CELLS]);
+    let information = &*INFORMATION_BITS;
+    let entropy = entropy_table_bits();
+    let p_table = p_occupied_table();
+    let Some((&(reference, reference_weight), others)) = groups.split_first() else {
+        if let Some(o) = out {
+            o.fill(0.5);
+        }
+        return TileOutcome {
+            em: CellSums {
+                entropy_bits: TILE_CELLS as f64,
+                cells: TILE_CELLS as u64,
+                ..CellSums::default()
+            },
+            particle_information_bits: 0.0,
+        };
     };
     let (reference_chunks, _) = reference.cells.as_chunks::<LANES>();
-    let mut weight_on_reference = vec![reference_weight; CHUNKS];
+    let (reference_rows, _) = reference.cells.as_chunks::<ROW>();
+    let mut weight_on_reference = [reference_weight; CHUNKS];
+    let mut pure = [true; CHUNKS];
     let mut acc = vec![0.0f64; TILE_CELLS];
-    for &(tile, weight) in &groups[1..] {
-        // Scaling the 256-entry table once per tile saves a multiply per cell and
-        // gives the same products as multiplying cell by cell.
-        let scaled: [f64; 256] = std::array::from_fn(|v| weight * centred[v]);
-        let (chunks, _) = tile.cells.as_chunks::<LANES>();
-        for (k, (chunk, reference_chunk)) in chunks.iter().zip(reference_chunks).enumerate() {
-            if chunk == reference_chunk {
-                weight_on_reference[k] += weight;
-            } else {
-                for (a, &v) in acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk) {
-                    *a += scaled[v as u8 as usize];
+    let mut particle_information_bits = 0.0;
+    for &(tile, weight) in others {
+        let (rows, _) = tile.cells.as_chunks::<ROW>();
+        // Σ over this tile's differing cells of their information (for Σ_g W_g I_g),
+        // lane by lane so the additions do not wait on one another.
+        let mut differing_information = [0.0f64; LANES];
+        for (row, (cells, reference_cells)) in rows.iter().zip(reference_rows).enumerate() {
+            let first = row * ROW_CHUNKS;
+            // Whole rows are usually equal: one test (of eight 8-byte comparisons,
+            // without branches) skips them.
+            let (chunks, _) = cells.as_chunks::<LANES>();
+            let (reference_row_chunks, _) = reference_cells.as_chunks::<LANES>();
+            let row_equal = chunks
+                .iter()
+                .zip(reference_row_chunks)
+                .fold(true, |equal, (a, b)| equal & (a == b));
+            if row_equal {
+                for w in &mut weight_on_reference[first..first + ROW_CHUNKS] {
+                    *w += weight;
+                }
+                continue;
+            }
+            for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_row_chunks).enumerate()
+            {
+                let k = first + j;
+                if chunk == reference_chunk {
+                    weight_on_reference[k] += weight;
+                } else {
+                    pure[k] = false;
+                    let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
+                    for ((a, &v), d) in lanes.zip(&mut differing_information) {
+                        *a += weight * centred[v as u8 as usize];
+                        *d += information[v as u8 as usize];
+                    }
                 }
             }
         }
+        particle_information_bits += weight * differing_information.iter().sum::<f64>();
     }
-    let mut out = zeroed_tile();
+    // Observed cells' entropies, lane by lane; unobserved cells are counted.
+    let mut observed_entropy = [0.0f64; LANES];
+    let mut observed_information = [0.0f64; LANES];
+    let mut observed = 0u64;
     for (k, reference_chunk) in reference_chunks.iter().enumerate() {
         let w = weight_on_reference[k];
-        let range = k * LANES..(k + 1) * LANES;
-        for ((o, a), &r) in out[range.clone()]
-            .iter_mut()
-            .zip(&acc[range])
-            .zip(reference_chunk)
-        {
-            *o = (0.5 + (a + w * centred[r as u8 as usize])) as f32;
+        if pure[k] && *reference_chunk == [0; LANES] {
+            // Unknown in every tile: p = 0.5 exactly, unobserved.
+            if let Some(tile) = out.as_deref_mut() {
+                tile[k * LANES..(k + 1) * LANES].fill(0.5);
+            }
+            continue;
         }
+        let mut chunk_information = 0.0;
+        for (lane, &r) in reference_chunk.iter().enumerate() {
+            let r = r as u8 as usize;
+            let o = k * LANES + lane;
+            chunk_information += information[r];
+            let p = (0.5 + (acc[o] + w * centred[r])) as f32;
+            if let Some(tile) = out.as_deref_mut() {
+                tile[o] = p;
+            }
+            if (p - 0.5).abs() > OBSERVED_TOLERANCE {
+                // The table holds exactly binary_entropy_bits(p_table[r]).
+                let h = if pure[k] && p == p_table[r] {
+                    entropy[r]
+                } else {
+                    memo.entropy_bits(p)
+                };
+                observed_entropy[lane] += h;
+                observed_information[lane] += 1.0 - h;
+                observed += 1;
+            }
+        }
+        particle_information_bits += w * chunk_information;
     }
-    out
+    let em = CellSums {
+        entropy_bits: observed_entropy.iter().sum::<f64>() + (TILE_CELLS as u64 - observed) as f64,
+        information_bits: observed_information.iter().sum(),
+        observed_cells: observed,
+        cells: TILE_CELLS as u64,
+    };
+    TileOutcome {
+        em,
+        particle_information_bits,
+    }
 }
 
 /// The expected map by the textbook loop: for every particle, for every cell of the
@@ -498,6 +700,54 @@ mod tests {
             ExpectedMapError::ResolutionMismatch { index: 1, .. }
         ));
         assert!(expected_map_dense(&[&a, &b], &[1.0, 1.0]).is_err());
+    }
+
+    #[test]
+    fn summary_matches_the_stored_map_and_the_particles() {
+        use crate::information::grid_information;
+        // Three particles sharing a base map, each rewriting part of it, one tile
+        // only some of them hold, and one particle of zero weight.
+        let mut base = OccupancyGrid::new(0.05);
+        for x in -70..70 {
+            for y in -10..10 {
+                base.set_log_odds(CellIndex { x, y }, ((x * 7 + y * 3) % 90) as i8);
+            }
+        }
+        let mut grids = [base.clone(), base.clone(), base.clone(), base];
+        for (i, g) in grids.iter_mut().enumerate() {
+            for x in 0..(20 * (i as i32 + 1)) {
+                g.set_log_odds(CellIndex { x, y: 3 }, 100 - 40 * i as i8);
+            }
+        }
+        grids[1].set_log_odds(CellIndex { x: 300, y: 300 }, -50);
+        let refs: Vec<&OccupancyGrid> = grids.iter().collect();
+        let weights = [0.2, 0.5, 0.3, 0.0];
+        let (em, with) = expected_map_with_summary(&refs, &weights).unwrap();
+        let summary = expected_map_summary(&refs, &weights).unwrap();
+        assert_eq!(with, summary);
+        let (em2, stats) = expected_map(&refs, &weights).unwrap();
+        assert_eq!(em, em2);
+        assert_eq!(stats, summary.stats);
+        let stored = em.information(EntropyRegion::AllocatedTiles);
+        let (a, b) = (summary.information, stored);
+        assert_eq!(
+            (a.observed_cells, a.region_cells),
+            (b.observed_cells, b.region_cells)
+        );
+        assert!((a.entropy_bits - b.entropy_bits).abs() < 1e-9 * b.entropy_bits);
+        assert!((a.information_bits - b.information_bits).abs() < 1e-9 * b.information_bits);
+        assert!((a.mean_information - b.mean_information).abs() < 1e-12);
+        let weighted: f64 = refs
+            .iter()
+            .zip(&weights)
+            .map(|(g, w)| w * grid_information(g, EntropyRegion::AllocatedTiles).information_bits)
+            .sum();
+        assert!((summary.weighted_particle_information_bits - weighted).abs() < 1e-9 * weighted);
+        // The dense loop agrees on every cell.
+        let dense = expected_map_dense(&refs, &weights).unwrap();
+        for (c, p) in em.cells() {
+            assert!((p - dense.p(c)).abs() < 1e-6, "{c:?}");
+        }
     }
 
     #[test]

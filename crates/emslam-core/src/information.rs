@@ -130,6 +130,25 @@ impl GridInformation {
     }
 }
 
+impl CellSums {
+    /// The figures of a map whose every cell (and only those) was summed, with `H`
+    /// over the same cells.
+    pub(crate) fn into_information(self, resolution: f64) -> GridInformation {
+        GridInformation {
+            entropy_bits: self.entropy_bits,
+            information_bits: self.information_bits,
+            mean_information: if self.observed_cells > 0 {
+                self.information_bits / self.observed_cells as f64
+            } else {
+                0.0
+            },
+            observed_cells: self.observed_cells,
+            observed_area_m2: self.observed_cells as f64 * resolution * resolution,
+            region_cells: self.cells,
+        }
+    }
+}
+
 /// Measures an occupancy grid: `H` over `region`, `I` and `MI` over the whole grid.
 ///
 /// # Example
@@ -148,6 +167,33 @@ impl GridInformation {
 pub fn grid_information(grid: &OccupancyGrid, region: EntropyRegion) -> GridInformation {
     let tiles: Vec<(TileIndex, &Tile)> = grid.tiles().map(|(t, tile)| (t, &**tile)).collect();
     information_over(&tiles, grid.resolution(), region)
+}
+
+/// Entropy of the cells of one grid tile that lie in `region`, bits, and how many
+/// cells that is: `(Σ H, cells)`. With [`EntropyRegion::AllocatedTiles`] the whole
+/// tile counts.
+///
+/// This is the per-tile kernel of [`grid_information`], for callers that measure many
+/// grids sharing tiles (the particles of a filter) and want to read each distinct
+/// tile once; `index` is the tile's lattice index, needed to clip it to a rectangle.
+///
+/// # Example
+/// ```
+/// use emslam_core::grid::tiles::{Tile, TileIndex};
+/// use emslam_core::information::{EntropyRegion, tile_entropy_bits};
+/// let tile = Tile::unknown();
+/// let (h, n) = tile_entropy_bits(TileIndex { x: 0, y: 0 }, &tile, EntropyRegion::AllocatedTiles);
+/// assert_eq!((h, n), (4096.0, 4096));
+/// ```
+pub fn tile_entropy_bits(index: TileIndex, tile: &Tile, region: EntropyRegion) -> (f64, u64) {
+    let window = match region {
+        EntropyRegion::AllocatedTiles => Some(TileWindow::FULL),
+        EntropyRegion::Rect(r) => TileWindow::of(index, &r),
+    };
+    window.map_or((0.0, 0), |w| {
+        let s = tile.sums(&w);
+        (s.entropy_bits, s.cells)
+    })
 }
 
 /// Cells of one tile, as offset ranges (columns × rows) inside the tile.
@@ -198,7 +244,7 @@ pub(crate) struct CellSums {
 }
 
 impl CellSums {
-    fn add(&mut self, other: &CellSums) {
+    pub(crate) fn add(&mut self, other: &CellSums) {
         self.entropy_bits += other.entropy_bits;
         self.information_bits += other.information_bits;
         self.observed_cells += other.observed_cells;
@@ -267,7 +313,7 @@ impl InformationTile for Tile {
 /// at most 256, one per cell value), so most cells find their entropy here instead of
 /// taking two logarithms. The memo returns exactly what the function would, so results
 /// do not depend on it.
-struct EntropyMemo {
+pub(crate) struct EntropyMemo {
     keys: [u32; Self::SLOTS],
     values: [f64; Self::SLOTS],
 }
@@ -275,7 +321,7 @@ struct EntropyMemo {
 impl EntropyMemo {
     const SLOTS: usize = 1024;
 
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         // u32::MAX is a NaN pattern, and NaN never reaches the memo (the observed
         // test above it is false for NaN), so it can mark an empty slot.
         EntropyMemo {
@@ -285,7 +331,7 @@ impl EntropyMemo {
     }
 
     #[inline]
-    fn entropy_bits(&mut self, p: f32) -> f64 {
+    pub(crate) fn entropy_bits(&mut self, p: f32) -> f64 {
         let key = p.to_bits();
         let slot = (key.wrapping_mul(0x9E37_79B1) >> (32 - Self::SLOTS.trailing_zeros())) as usize;
         if self.keys[slot] != key {

@@ -6,7 +6,9 @@
 //!   writer for CARMEN logs (`FLASER`, `RLASER`, `ROBOTLASER1`, `ODOM`, `TRUEPOS`, `PARAM`);
 //! - [`relations`]: the ground-truth relations of Kümmerle et al. (2009);
 //! - [`trajectory`]: plain-text `timestamp x y theta` trajectories;
-//! - [`mapimage`]: occupancy grids as map_server PGM + YAML and PNG, and drawing on them;
+//! - [`mapimage`]: occupancy grids as map_server PGM + YAML and PNG, expected maps as
+//!   grey-level images, and drawing on them;
+//! - [`plot`]: measures against the filter step, as stacked panels in a PNG;
 //! - [`atomic`]: write-to-temp-then-rename, so a crash never leaves half a file.
 //!
 //! Every parser returns a typed error naming the file (and the line, where there is
@@ -16,6 +18,7 @@
 pub mod atomic;
 pub mod carmen;
 pub mod mapimage;
+pub mod plot;
 pub mod relations;
 pub mod trajectory;
 

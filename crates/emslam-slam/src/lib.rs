@@ -5,7 +5,9 @@
 //! scan-matching improved proposal ([`matcher`]), adaptive systematic resampling
 //! ([`resample`]), a trajectory tree shared by particles ([`trajectory`]) and
 //! copy-on-write map tiles shared by particles ([`emslam_core::grid`]). The filter
-//! itself is [`filter::Rbpf`], configured by [`config::RbpfConfig`].
+//! itself is [`filter::Rbpf`], configured by [`config::RbpfConfig`]; after any step,
+//! [`uncertainty::measure`] gives every uncertainty measure of its particle set (the
+//! expected map's EMI and EMMI, path and joint entropies, N_eff, particle area).
 //!
 //! # Example
 //! ```
@@ -27,10 +29,12 @@ pub mod matcher;
 pub mod resample;
 pub mod session;
 pub mod trajectory;
+pub mod uncertainty;
 
 pub use config::RbpfConfig;
 pub use filter::{Particle, Rbpf, StepReport};
 pub use session::{MappingSession, SessionStats};
+pub use uncertainty::{StepMeasures, UncertaintyConfig, measure};
 
 /// Errors of the filter.
 #[derive(Debug, thiserror::Error)]

@@ -1,5 +1,5 @@
-//! Occupancy grids as images: ROS map_server maps (PGM + YAML), PNG, and drawing
-//! trajectories on top.
+//! Occupancy grids as images: ROS map_server maps (PGM + YAML), PNG, expected maps
+//! as grey levels, and drawing trajectories on top.
 //!
 //! A [`MapImage`] is what map_server and map_saver exchange: 8-bit grey pixels, row 0
 //! at the top (north), with the world pose of the lower-left corner of the
@@ -7,7 +7,9 @@
 //! `negate`). We write occupied cells as 0, free as 254, unknown as exactly 205,
 //! and cells in between as `round(255 · (1 − p))` (never 205), so map_server reads
 //! our maps with its default thresholds (0.65 and 0.196) and other tools' maps load
-//! back into an [`OccupancyGrid`] for `emslam info`.
+//! back into an [`OccupancyGrid`] for `emslam info`. An expected map
+//! ([`image_from_expected_map`]) is written without thresholds, every cell as
+//! `round(255 · (1 − p))` and unknown as 205, so its blur stays visible.
 //!
 //! Sizes are capped at [`MAX_SIDE`] pixels a side; every malformed file is a
 //! [`MapError`] naming the file (and the line, for YAML and ASCII PGM).
@@ -19,9 +21,11 @@ mod yaml;
 use std::io;
 use std::path::{Path, PathBuf};
 
-use emslam_core::OccupancyGrid;
+use emslam_core::grid::CellRect;
 use emslam_core::grid::cells::{LogOdds, log_odds_from_probability, p_occupied};
 use emslam_core::grid::tiles::CellIndex;
+use emslam_core::information::OBSERVED_TOLERANCE;
+use emslam_core::{ExpectedMap, OccupancyGrid};
 
 /// The largest width or height accepted, pixels.
 pub const MAX_SIDE: usize = 100_000;
@@ -145,6 +149,56 @@ pub fn image_from_grid(grid: &OccupancyGrid, margin_cells: usize) -> Option<MapI
     })
 }
 
+/// The grey level of an expected-map cell: `round(255 · (1 − p))`, 205 exactly for an
+/// unknown cell (`|p − 0.5| ≤` [`OBSERVED_TOLERANCE`]), and 204 for an observed cell
+/// that would round to 205, so unknown stays unambiguous.
+fn pixel_from_probability(p: f32) -> u8 {
+    if (p - 0.5).abs() <= OBSERVED_TOLERANCE || p.is_nan() {
+        return UNKNOWN_PIXEL;
+    }
+    match (255.0 * (1.0 - f64::from(p).clamp(0.0, 1.0))).round() as u8 {
+        UNKNOWN_PIXEL => UNKNOWN_PIXEL - 1,
+        v => v,
+    }
+}
+
+/// The image of an expected map, grey levels without thresholds (see
+/// `pixel_from_probability`: `255 · (1 − p)`, unknown exactly 205), so cells where the
+/// particles disagree show as the blur they are.
+///
+/// Cropped like [`image_from_grid`]: the observed cells' bounding rectangle with
+/// `margin_cells` of unknown around it; `None` when nothing is observed.
+pub fn image_from_expected_map(em: &ExpectedMap, margin_cells: usize) -> Option<MapImage> {
+    let observed = |p: f32| (p - 0.5).abs() > OBSERVED_TOLERANCE;
+    let bounds = em
+        .cells()
+        .filter(|&(_, p)| observed(p))
+        .map(|(c, _)| CellRect { min: c, max: c })
+        .reduce(|a, b| a.union(&b))?;
+    let margin = margin_cells.min(1 << 20) as i32;
+    let (x0, y0) = (bounds.min.x - margin, bounds.min.y - margin);
+    let (x1, y1) = (bounds.max.x + margin, bounds.max.y + margin);
+    let width = (x1 - x0 + 1) as usize;
+    let height = (y1 - y0 + 1) as usize;
+    let mut pixels = Vec::with_capacity(width * height);
+    for y in (y0..=y1).rev() {
+        for x in x0..=x1 {
+            pixels.push(pixel_from_probability(em.p(CellIndex { x, y })));
+        }
+    }
+    let resolution = em.resolution();
+    Some(MapImage {
+        width,
+        height,
+        pixels,
+        resolution,
+        origin: [f64::from(x0) * resolution, f64::from(y0) * resolution, 0.0],
+        negate: false,
+        occupied_thresh: DEFAULT_OCCUPIED_THRESH,
+        free_thresh: DEFAULT_FREE_THRESH,
+    })
+}
+
 /// The grid a map image describes: pixels of 205 (after `negate`) are unknown
 /// (log-odds 0), others get the log-odds of their occupancy `(255 − v) / 255`.
 ///
@@ -225,6 +279,23 @@ pub fn write_pgm_yaml(dir: &Path, stem: &str, img: &MapImage) -> io::Result<()> 
     let image_name = format!("{stem}.pgm");
     let pgm = pgm::encode_p5(img.width, img.height, &img.pixels);
     crate::write_atomically(&dir.join(&image_name), |w| io::Write::write_all(w, &pgm))?;
+    write_yaml(dir, stem, image_name, img)
+}
+
+/// Writes `dir/stem.png` (8-bit grey) and `dir/stem.yaml` (map_server metadata with
+/// `image: stem.png`), like [`write_pgm_yaml`]; [`read_map`] reads either file back.
+///
+/// # Errors
+/// As [`write_pgm_yaml`].
+pub fn write_png_yaml(dir: &Path, stem: &str, img: &MapImage) -> io::Result<()> {
+    check_image(img)?;
+    let image_name = format!("{stem}.png");
+    write_png_gray(&dir.join(&image_name), img.width, img.height, &img.pixels)?;
+    write_yaml(dir, stem, image_name, img)
+}
+
+/// The YAML half of [`write_pgm_yaml`] and [`write_png_yaml`].
+fn write_yaml(dir: &Path, stem: &str, image_name: String, img: &MapImage) -> io::Result<()> {
     let meta = yaml::MapMeta {
         image: Some(image_name),
         resolution: img.resolution,
@@ -524,6 +595,43 @@ mod tests {
         let mid = at(2, 5);
         assert!(mid > 89 && mid < 205 && mid != 205, "in-between cell {mid}");
         assert!(image_from_grid(&OccupancyGrid::new(0.1), 3).is_none());
+    }
+
+    #[test]
+    fn expected_map_image_is_grey_levels_with_unknown_205() {
+        use emslam_core::expected::expected_map;
+        let g = sample_grid();
+        let mut other = g.clone();
+        other.set_log_odds(CellIndex { x: 4, y: 5 }, -20);
+        let (em, _) = expected_map(&[&g, &other], &[1.0, 1.0]).unwrap();
+        let img = image_from_expected_map(&em, 2).unwrap();
+        let grid_img = image_from_grid(&g, 2).unwrap();
+        assert_eq!(
+            (img.width, img.height, img.origin),
+            (grid_img.width, grid_img.height, grid_img.origin)
+        );
+        let at = |col: usize, row: usize| img.pixels[row * img.width + col];
+        assert_eq!(at(0, 0), 205);
+        let free = (255.0 * (1.0 - f64::from(p_occupied(-40)))).round() as u8;
+        assert_eq!(at(2, 2), free, "no thresholding");
+        // The disputed cell (4, 5): half occupied, half free.
+        let p = 0.5 * (f64::from(p_occupied(60)) + f64::from(p_occupied(-20)));
+        assert_eq!(at(9, 2), (255.0 * (1.0 - p)).round() as u8);
+        assert_eq!(pixel_from_probability(0.5), 205);
+        assert_eq!(pixel_from_probability(1.0 - 205.0 / 255.0), 204);
+        assert_eq!(pixel_from_probability(1.0), 0);
+        assert_eq!(pixel_from_probability(0.0), 255);
+        let empty = expected_map(&[&OccupancyGrid::new(0.1)], &[1.0]).unwrap().0;
+        assert!(image_from_expected_map(&empty, 3).is_none());
+    }
+
+    #[test]
+    fn png_yaml_reads_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = image_from_grid(&sample_grid(), 1).unwrap();
+        write_png_yaml(dir.path(), "m", &img).unwrap();
+        assert_eq!(read_map(&dir.path().join("m.yaml")).unwrap(), img);
+        assert_eq!(read_map(&dir.path().join("m.png")).unwrap(), img);
     }
 
     #[test]

@@ -1,0 +1,273 @@
+//! The uncertainty measures of `emslam map`: after every due filter update, the
+//! measures of [`emslam_slam::uncertainty`] as one row; at the end `metrics.csv`,
+//! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and `expected_map.png`; on
+//! request, expected-map snapshots `em_XXXXX.png` along the way.
+//!
+//! Only the time spent in `measure` is counted as metrics time, so the summary can
+//! state what the measures cost next to the mapping itself. Every figure in the CSV
+//! is deterministic (no timings in it), so runs can be compared byte for byte.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use serde_json::json;
+
+use emslam_io::carmen::LaserReading;
+use emslam_io::mapimage;
+use emslam_io::plot::{self, Panel, StepPlot};
+use emslam_slam::uncertainty::{StepMeasures, UncertaintyConfig, measure, measure_with_map};
+use emslam_slam::{Rbpf, StepReport};
+
+/// Margin of unknown cells around the expected-map images, as around `map.png`.
+const MARGIN_CELLS: usize = 10;
+
+/// Runs of `measure` on the final particles whose best time the summary reports.
+const FINAL_TIMING_RUNS: usize = 5;
+
+/// One row of `metrics.csv`.
+struct Row {
+    update: usize,
+    scan: usize,
+    timestamp: f64,
+    distance_m: f64,
+    resampled: bool,
+    n_eff_before_resampling: f64,
+    measures: StepMeasures,
+}
+
+/// Collects the measures during a mapping run and writes them out at the end.
+pub struct MetricsRecorder {
+    out: PathBuf,
+    every: usize,
+    snapshots: usize,
+    config: UncertaintyConfig,
+    rows: Vec<Row>,
+    resampling_updates: Vec<usize>,
+    distance_m: f64,
+    previous_odometry: Option<[f64; 2]>,
+    measure_s: f64,
+    last_measure_s: f64,
+    snapshot_s: f64,
+    snapshots_written: usize,
+}
+
+impl MetricsRecorder {
+    /// Measures every `every` updates (0: never) and writes an EM snapshot every
+    /// `snapshots` updates (0: never), into `out`.
+    pub fn new(out: &Path, every: usize, snapshots: usize) -> Self {
+        MetricsRecorder {
+            out: out.to_path_buf(),
+            every,
+            snapshots,
+            config: UncertaintyConfig::default(),
+            rows: Vec::new(),
+            resampling_updates: Vec::new(),
+            distance_m: 0.0,
+            previous_odometry: None,
+            measure_s: 0.0,
+            last_measure_s: 0.0,
+            snapshot_s: 0.0,
+            snapshots_written: 0,
+        }
+    }
+
+    /// Whether any row is recorded.
+    pub fn enabled(&self) -> bool {
+        self.every > 0
+    }
+
+    /// Call after the filter processed scan `scan` (`reading`) with `report`.
+    pub fn after_scan(
+        &mut self,
+        filter: &Rbpf,
+        scan: usize,
+        reading: &LaserReading,
+        report: &StepReport,
+    ) -> anyhow::Result<()> {
+        // Distance travelled: the length of the odometry path, scan to scan.
+        let here = [reading.odom_from_robot.x, reading.odom_from_robot.y];
+        if let Some(prev) = self.previous_odometry {
+            self.distance_m += (here[0] - prev[0]).hypot(here[1] - prev[1]);
+        }
+        self.previous_odometry = Some(here);
+        let Some(update) = report.update else {
+            return Ok(());
+        };
+        if report.resampled {
+            self.resampling_updates.push(update);
+        }
+        let due = |k: usize| k > 0 && update % k == 0;
+        let (row_due, snapshot_due) = (due(self.every), due(self.snapshots));
+        if !(row_due || snapshot_due) {
+            return Ok(());
+        }
+        let started = Instant::now();
+        // The expected map is only kept (which costs a little more) for a snapshot.
+        let (measures, em) = if snapshot_due {
+            let (m, em) = measure_with_map(filter, &self.config)
+                .with_context(|| format!("cannot measure the particles at update {update}"))?;
+            (m, Some(em))
+        } else {
+            let m = measure(filter, &self.config)
+                .with_context(|| format!("cannot measure the particles at update {update}"))?;
+            (m, None)
+        };
+        let elapsed = started.elapsed().as_secs_f64();
+        if row_due {
+            self.measure_s += elapsed;
+            self.last_measure_s = elapsed;
+            self.rows.push(Row {
+                update,
+                scan,
+                timestamp: reading.timestamp,
+                distance_m: self.distance_m,
+                resampled: report.resampled,
+                n_eff_before_resampling: report.n_eff,
+                measures,
+            });
+        }
+        if let Some(em) = em {
+            let started = Instant::now();
+            if let Some(img) = mapimage::image_from_expected_map(&em, MARGIN_CELLS) {
+                let path = self.out.join(format!("em_{update:05}.png"));
+                mapimage::write_png_gray(&path, img.width, img.height, &img.pixels)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                self.snapshots_written += 1;
+            }
+            self.snapshot_s += started.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
+    /// Writes `expected_map.png` (+ `.yaml`) of the final particles and, when rows
+    /// were recorded, `metrics.csv` and `uncertainty.png`; returns the summary's
+    /// part about the measures.
+    pub fn finish(&self, filter: &Rbpf) -> anyhow::Result<serde_json::Value> {
+        // The cost of one measure on the final (largest) particle set, best of a few
+        // runs so that a busy machine inflates it less than the per-update timings.
+        let final_measure_ms = (0..FINAL_TIMING_RUNS)
+            .map(|_| {
+                let started = Instant::now();
+                measure(filter, &self.config).map(|_| 1e3 * started.elapsed().as_secs_f64())
+            })
+            .collect::<Result<Vec<f64>, _>>()
+            .context("cannot measure the final particles")?
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+        let (last, em) =
+            measure_with_map(filter, &self.config).context("cannot measure the final particles")?;
+        let img = mapimage::image_from_expected_map(&em, MARGIN_CELLS)
+            .context("the expected map is empty")?;
+        mapimage::write_png_yaml(&self.out, "expected_map", &img).with_context(|| {
+            format!(
+                "cannot write expected_map.png / expected_map.yaml in {}",
+                self.out.display()
+            )
+        })?;
+        if self.enabled() {
+            self.write_csv()?;
+            self.write_plot()?;
+        }
+        let rows = self.rows.len();
+        Ok(json!({
+            "metrics_every": self.every,
+            "metrics_rows": rows,
+            "metrics_time_s": self.measure_s,
+            "measure_mean_ms": if rows > 0 { 1e3 * self.measure_s / rows as f64 } else { 0.0 },
+            "measure_last_ms": 1e3 * self.last_measure_s,
+            "measure_final_best_ms": final_measure_ms,
+            "em_snapshots_every": self.snapshots,
+            "em_snapshots_written": self.snapshots_written,
+            "em_snapshots_time_s": self.snapshot_s,
+            "final_measures": serde_json::to_value(last)?,
+        }))
+    }
+
+    fn write_csv(&self) -> anyhow::Result<()> {
+        let path = self.out.join("metrics.csv");
+        emslam_io::write_atomically(&path, |w| {
+            writeln!(
+                w,
+                "step,scan,timestamp,distance_m,emi_bits,emmi,em_observed_cells,\
+                 joint_entropy_nats,joint_path_term_nats,joint_map_term_nats,\
+                 path_entropy_nats,n_eff,particle_area_m2,resampled,\
+                 n_eff_before_resampling,path_entropy_xy_nats,em_area_m2,\
+                 joint_map_region_cells"
+            )?;
+            for r in &self.rows {
+                let m = &r.measures;
+                writeln!(
+                    w,
+                    "{},{},{:.6},{:.4},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    r.update,
+                    r.scan,
+                    r.timestamp,
+                    r.distance_m,
+                    m.emi_bits,
+                    m.emmi,
+                    m.em_observed_cells,
+                    m.joint_entropy_nats,
+                    m.joint_path_term_nats,
+                    m.joint_map_term_nats,
+                    m.path_entropy_nats,
+                    m.n_eff,
+                    m.particle_area_m2,
+                    u8::from(r.resampled),
+                    r.n_eff_before_resampling,
+                    m.path_entropy_xy_nats,
+                    m.em_area_m2,
+                    m.joint_map_region_cells,
+                )?;
+            }
+            Ok(())
+        })
+        .with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    fn write_plot(&self) -> anyhow::Result<()> {
+        let x: Vec<f64> = self.rows.iter().map(|r| r.update as f64).collect();
+        let column = |f: fn(&StepMeasures) -> f64| -> Vec<f64> {
+            self.rows.iter().map(|r| f(&r.measures)).collect()
+        };
+        let (emmi, joint, n_eff, area) = (
+            column(|m| m.emmi),
+            column(|m| m.joint_entropy_nats),
+            column(|m| m.n_eff),
+            column(|m| m.particle_area_m2),
+        );
+        let markers: Vec<f64> = self.resampling_updates.iter().map(|&u| u as f64).collect();
+        let panels = [
+            Panel {
+                title: "EMMI: mean information of the expected map (bits/cell)",
+                values: &emmi,
+            },
+            Panel {
+                title: "joint path-map entropy, eq. (11) (nats)",
+                values: &joint,
+            },
+            Panel {
+                title: "effective sample size N_eff (after resampling)",
+                values: &n_eff,
+            },
+            Panel {
+                title: "particle area, 99.7 % ellipse of x-y (m²)",
+                values: &area,
+            },
+        ];
+        let path = self.out.join("uncertainty.png");
+        plot::write_png(
+            &path,
+            &StepPlot {
+                x: &x,
+                x_label: "filter update (red lines: resampling)",
+                panels: &panels,
+                markers: &markers,
+                width: 1200,
+                height: 1400,
+            },
+        )
+        .with_context(|| format!("cannot write {}", path.display()))
+    }
+}

@@ -16,7 +16,7 @@ use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use super::plot::{Panel, Series, line_charts};
+use super::plot::{Legend, Panel, Series, line_charts};
 
 /// Range noise of the simulated laser, metres.
 pub const SIGMAS: [f64; 3] = [0.005, 0.02, 0.05];
@@ -196,6 +196,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
         y_label: "MI (bits/cell)".into(),
         log_x: false,
         log_y: false,
+        legend: Legend::LowerMiddle,
         series: SIGMAS
             .iter()
             .enumerate()

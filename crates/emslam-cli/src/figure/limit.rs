@@ -6,7 +6,7 @@
 use emslam_core::limit::{continuous_mean_information, rasterized_mean_information};
 
 use super::Output;
-use super::plot::{Panel, Series, line_charts};
+use super::plot::{Legend, Panel, Series, line_charts};
 
 /// Circle radii (the range every beam reads), metres.
 pub const RADII: [f64; 2] = [2.0, 5.0];
@@ -113,6 +113,7 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
                 y_label: "MI (bits/cell)".into(),
                 log_x: true,
                 log_y: false,
+                legend: Legend::LowerRight,
                 series,
             }
         })
@@ -124,6 +125,7 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
         y_label: "error (bits/cell)".into(),
         log_x: true,
         log_y: true,
+        legend: Legend::LowerRight,
         series: cases
             .iter()
             .enumerate()

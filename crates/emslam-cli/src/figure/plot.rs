@@ -62,6 +62,19 @@ pub struct Panel {
     pub log_y: bool,
     /// The curves.
     pub series: Vec<Series>,
+    /// Where the legend goes (pick the corner the curves leave empty).
+    pub legend: Legend,
+}
+
+/// Legend placement inside a chart.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Legend {
+    /// Bottom right corner.
+    LowerRight,
+    /// Top right corner.
+    UpperRight,
+    /// Bottom, centred.
+    LowerMiddle,
 }
 
 /// An RGB image, 3 bytes per pixel, row 0 at the top.
@@ -193,7 +206,11 @@ fn draw_panel<DB: DrawingBackend>(
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::LowerRight)
+                .position(match panel.legend {
+                    Legend::LowerRight => SeriesLabelPosition::LowerRight,
+                    Legend::UpperRight => SeriesLabelPosition::UpperRight,
+                    Legend::LowerMiddle => SeriesLabelPosition::LowerMiddle,
+                })
                 .draw()
                 .map_err(plot_error)?;
         }};
@@ -226,7 +243,8 @@ fn draw_panel<DB: DrawingBackend>(
 /// A tick label: plain for moderate values, scientific for very large or small ones.
 fn tick(v: f64) -> String {
     let a = v.abs();
-    if v == 0.0 {
+    // Tick positions are computed, so zero can arrive as ±1e-16.
+    if a < 1e-12 {
         "0".into()
     } else if !(1e-3..1e5).contains(&a) {
         format!("{v:.0e}")

@@ -13,7 +13,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use super::plot::{Panel, Series, line_charts};
+use super::plot::{Legend, Panel, Series, line_charts};
 
 /// Cell sizes, metres, coarse to fine (the paper's 128 cm … 0.25 cm).
 pub const CELL_SIZES: [f64; 10] = [
@@ -209,6 +209,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
             y_label: "MI (bits/cell)".into(),
             log_x: true,
             log_y: false,
+            legend: Legend::UpperRight,
             series: curves(|r| r.mean_information),
         },
         Panel {
@@ -217,6 +218,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
             y_label: "H (bits)".into(),
             log_x: true,
             log_y: true,
+            legend: Legend::UpperRight,
             series: curves(|r| r.entropy_bits),
         },
     ];

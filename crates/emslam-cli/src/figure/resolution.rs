@@ -3,6 +3,12 @@
 //! the `rooms` path from the true poses) are fused at every cell size from 1.28 m to
 //! 0.0025 m; for each grid we report `MI` and `H` over the map's bounding rectangle
 //! (the rectangle of observed cells, whose unobserved cells each add a full bit).
+//!
+//! Both insertions are shown: `insert_scan` (one traced line per beam, the filter's)
+//! makes MI depend on the cell size, because a cell is updated once per beam that
+//! crosses it; `insert_scan_swept` (every swept cell once per scan, the model the
+//! paper's property (iii) assumes) makes it flat. The whole map is used at every
+//! cell size, 0.0025 m included (about 52 million cells, 17 s).
 
 use emslam_core::grid::insert::BeamModel;
 use emslam_core::information::{EntropyRegion, grid_information};

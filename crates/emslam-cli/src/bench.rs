@@ -31,6 +31,10 @@ pub struct BenchArgs {
     /// Seed of the first repetition (repetition k uses seed + k).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Passed to `emslam map --metrics-every`: 0 (the default here) times the
+    /// mapping alone, 1 includes the uncertainty measures at every update.
+    #[arg(long, default_value_t = 0)]
+    pub metrics_every: usize,
     /// Scratch directory for the runs' outputs (default: a temporary directory).
     #[arg(long)]
     pub work_dir: Option<PathBuf>,
@@ -106,7 +110,9 @@ pub fn run(args: BenchArgs, threads: Option<usize>) -> anyhow::Result<ExitCode> 
                 .arg("--resolution")
                 .arg(resolution.to_string())
                 .arg("--seed")
-                .arg((args.seed + k as u64).to_string());
+                .arg((args.seed + k as u64).to_string())
+                .arg("--metrics-every")
+                .arg(args.metrics_every.to_string());
             let status = cmd.status().context("cannot run emslam map")?;
             if !status.success() {
                 bail!("emslam map failed ({status}) for {particles} particles at {resolution} m");

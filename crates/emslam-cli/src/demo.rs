@@ -14,7 +14,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 
 use emslam_core::Pose2;
 use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
@@ -67,17 +66,7 @@ pub struct DemoArgs {
 
 /// Maps a log with a fresh session, as `emslam map` does, showing progress.
 pub fn map_log(log: &LaserLog, config: RbpfConfig, quiet: bool) -> anyhow::Result<MappingSession> {
-    let progress = if quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(log.lasers.len() as u64).with_style(
-            ProgressStyle::with_template(
-                "{spinner} mapping [{bar:40}] {pos}/{len} scans, {per_sec}, eta {eta}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        )
-    };
+    let progress = crate::util::mapping_progress(log.lasers.len(), quiet);
     let mut session = MappingSession::new(config)?;
     for (i, laser) in log.lasers.iter().enumerate() {
         session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);

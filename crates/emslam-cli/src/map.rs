@@ -7,7 +7,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
 use emslam_core::Pose2;
@@ -94,17 +93,7 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
     let log = read_log(&args.log, &options)?;
     ensure_dir(&args.out)?;
 
-    let progress = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(log.lasers.len() as u64).with_style(
-            ProgressStyle::with_template(
-                "{spinner} mapping [{bar:40}] {pos}/{len} scans, {per_sec}, eta {eta} {msg}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        )
-    };
+    let progress = crate::util::mapping_progress(log.lasers.len(), args.quiet);
     let mut session = MappingSession::new(config.clone())?;
     let mut metrics = MetricsRecorder::new(&args.out, args.metrics_every, args.em_snapshots);
     for (i, laser) in log.lasers.iter().enumerate() {

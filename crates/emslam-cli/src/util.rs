@@ -26,3 +26,17 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
 }
+
+/// The progress bar of a mapping run over `scans` scans (hidden when `quiet`).
+pub fn mapping_progress(scans: usize, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    indicatif::ProgressBar::new(scans as u64).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} mapping [{bar:40}] {pos}/{len} scans, {per_sec}, eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    )
+}

@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 
 use emslam_core::grid::CellRect;
 use emslam_core::grid::cells::{LogOdds, log_odds_from_probability, p_occupied};
+use emslam_core::grid::raycast::trace_line;
 use emslam_core::grid::tiles::CellIndex;
 use emslam_core::information::OBSERVED_TOLERANCE;
 use emslam_core::{ExpectedMap, OccupancyGrid};
@@ -493,13 +494,13 @@ pub fn draw_polyline(rgb: &mut [u8], img: &MapImage, points_in_world: &[[f64; 2]
             h - (p[1] - img.origin[1]) / img.resolution,
         ]
     };
-    let cell = |p: [f64; 2]| {
-        (
-            (p[0].floor() as i64).clamp(0, img.width as i64 - 1),
-            (p[1].floor() as i64).clamp(0, img.height as i64 - 1),
-        )
+    // Images are at most MAX_SIDE pixels a side, so columns and rows fit in i32.
+    let cell = |p: [f64; 2]| CellIndex {
+        x: (p[0].floor() as i64).clamp(0, img.width as i64 - 1) as i32,
+        y: (p[1].floor() as i64).clamp(0, img.height as i64 - 1) as i32,
     };
-    let mut plot = |col: i64, row: i64| {
+    let mut plot = |c: CellIndex| {
+        let (col, row) = (c.x, c.y);
         let i = (row as usize * img.width + col as usize) * 3;
         if let Some(px) = rgb.get_mut(i..i + 3) {
             px.copy_from_slice(&color);
@@ -509,8 +510,7 @@ pub fn draw_polyline(rgb: &mut [u8], img: &MapImage, points_in_world: &[[f64; 2]
     if let [only] = points_in_world {
         let p = to_pixel(only);
         if finite(&p) && (0.0..w).contains(&p[0]) && (0.0..h).contains(&p[1]) {
-            let (c, r) = cell(p);
-            plot(c, r);
+            plot(cell(p));
         }
         return;
     }
@@ -522,27 +522,10 @@ pub fn draw_polyline(rgb: &mut [u8], img: &MapImage, points_in_world: &[[f64; 2]
         let Some((a, b)) = clip(a, b, w, h) else {
             continue;
         };
-        let ((mut x, mut y), (x1, y1)) = (cell(a), cell(b));
-        // Bresenham over the integer end points; both are inside, and so is every
-        // pixel between them.
-        let (dx, dy) = ((x1 - x).abs(), -(y1 - y).abs());
-        let (sx, sy) = (if x < x1 { 1 } else { -1 }, if y < y1 { 1 } else { -1 });
-        let mut err = dx + dy;
-        loop {
-            plot(x, y);
-            if x == x1 && y == y1 {
-                break;
-            }
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-            }
-        }
+        // Both end points are inside after clipping, and so is every pixel between.
+        let end = cell(b);
+        trace_line(cell(a), end, &mut plot);
+        plot(end);
     }
 }
 

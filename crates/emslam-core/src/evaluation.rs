@@ -73,6 +73,31 @@ pub struct RelationErrors {
     pub worst: Option<(f64, PoseRelation)>,
 }
 
+/// Poses sorted by timestamp, for nearest-in-time look-ups.
+struct StampedLookup {
+    sorted: Vec<(f64, Pose2)>,
+}
+
+impl StampedLookup {
+    fn new(poses: &[(f64, Pose2)]) -> Self {
+        let mut sorted = poses.to_vec();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        StampedLookup { sorted }
+    }
+
+    /// The pose nearest in time to `t`, if one lies within `tolerance_s`.
+    fn nearest(&self, t: f64, tolerance_s: f64) -> Option<Pose2> {
+        let i = self.sorted.partition_point(|e| e.0 < t);
+        [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|j| self.sorted.get(j))
+            .filter(|e| (e.0 - t).abs() <= tolerance_s)
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .map(|e| e.1)
+    }
+}
+
 /// Scores `trajectory` (timestamp, pose) against `relations`; a timestamp matches
 /// a trajectory entry within `tolerance_s` seconds (the nearest one is taken).
 pub fn relative_pose_errors(
@@ -80,18 +105,8 @@ pub fn relative_pose_errors(
     relations: &[PoseRelation],
     tolerance_s: f64,
 ) -> RelationErrors {
-    let mut sorted: Vec<(f64, Pose2)> = trajectory.to_vec();
-    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let find = |t: f64| -> Option<Pose2> {
-        let i = sorted.partition_point(|e| e.0 < t);
-        [i.checked_sub(1), Some(i)]
-            .into_iter()
-            .flatten()
-            .filter_map(|j| sorted.get(j))
-            .filter(|e| (e.0 - t).abs() <= tolerance_s)
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-            .map(|e| e.1)
-    };
+    let lookup = StampedLookup::new(trajectory);
+    let find = |t: f64| lookup.nearest(t, tolerance_s);
     let mut trans = Vec::with_capacity(relations.len());
     let mut rot = Vec::with_capacity(relations.len());
     let mut first_unmatched = None;
@@ -266,18 +281,8 @@ pub fn absolute_trajectory_errors(
     tolerance_s: f64,
     alignment: Alignment,
 ) -> Option<AbsoluteTrajectoryErrors> {
-    let mut sorted: Vec<(f64, Pose2)> = truth.to_vec();
-    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let find = |t: f64| -> Option<Pose2> {
-        let i = sorted.partition_point(|e| e.0 < t);
-        [i.checked_sub(1), Some(i)]
-            .into_iter()
-            .flatten()
-            .filter_map(|j| sorted.get(j))
-            .filter(|e| (e.0 - t).abs() <= tolerance_s)
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-            .map(|e| e.1)
-    };
+    let lookup = StampedLookup::new(truth);
+    let find = |t: f64| lookup.nearest(t, tolerance_s);
     let mut pairs = Vec::with_capacity(estimate.len());
     let mut first_unmatched = None;
     for &(t, est) in estimate {

@@ -189,14 +189,7 @@ impl Report {
 
 /// The filter configuration of the demo: defaults (or the file), then the flags.
 fn demo_config(args: &DemoArgs) -> anyhow::Result<RbpfConfig> {
-    let mut config = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read configuration {}", path.display()))?;
-            RbpfConfig::from_toml_str(&text).with_context(|| format!("in {}", path.display()))?
-        }
-        None => RbpfConfig::default(),
-    };
+    let mut config = crate::util::load_config(args.config.as_deref())?;
     config.particles = args.particles;
     config.seed = args.seed;
     config

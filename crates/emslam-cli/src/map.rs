@@ -56,14 +56,7 @@ pub struct MapArgs {
 
 /// Builds the filter configuration: defaults, then the file, then the flags.
 pub fn config_from(args: &MapArgs) -> anyhow::Result<RbpfConfig> {
-    let mut config = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read configuration {}", path.display()))?;
-            RbpfConfig::from_toml_str(&text).with_context(|| format!("in {}", path.display()))?
-        }
-        None => RbpfConfig::default(),
-    };
+    let mut config = crate::util::load_config(args.config.as_deref())?;
     if let Some(p) = args.particles {
         config.particles = p;
     }

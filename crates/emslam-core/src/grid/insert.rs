@@ -77,6 +77,26 @@ impl BeamModel {
         Ok(())
     }
 
+    /// How far a reading `r` of `scan` updates the grid (metres) and whether it marks
+    /// an obstacle at that distance; `None` for readings that update nothing (NaN,
+    /// ≤ 0, or a zero reach). Returns beyond `max_usable_range` are cut there and
+    /// mark nothing; no-returns clear up to `no_return_free_range`.
+    pub fn beam_reach(&self, scan: &LaserScan, r: f32) -> Option<(f64, bool)> {
+        let (reach, hit) = if scan.is_return(r) {
+            let r = r as f64;
+            if r <= self.max_usable_range {
+                (r, true)
+            } else {
+                (self.max_usable_range, false)
+            }
+        } else if r.is_finite() && r as f64 >= scan.no_return_range {
+            (self.no_return_free_range.min(self.max_usable_range), false)
+        } else {
+            return None;
+        };
+        (reach > 0.0).then_some((reach, hit))
+    }
+
     /// The cell value a single hit leaves in an unknown cell.
     pub fn single_hit_value(&self) -> LogOdds {
         self.hit_delta.clamp(-self.clamp, self.clamp) as LogOdds
@@ -119,24 +139,9 @@ impl OccupancyGrid {
             max: origin,
         };
         for (bearing, r) in scan.beams() {
-            let (reach, hit) = if scan.is_return(r) {
-                let r = r as f64;
-                if r <= model.max_usable_range {
-                    (r, true)
-                } else {
-                    (model.max_usable_range, false)
-                }
-            } else if r.is_finite() && r as f64 >= scan.no_return_range {
-                (
-                    model.no_return_free_range.min(model.max_usable_range),
-                    false,
-                )
-            } else {
+            let Some((reach, hit)) = model.beam_reach(scan, r) else {
                 continue;
             };
-            if reach <= 0.0 {
-                continue;
-            }
             let end_in_world =
                 world_from_laser.transform_point([reach * bearing.cos(), reach * bearing.sin()]);
             let cell = self.cell_from_world(end_in_world);

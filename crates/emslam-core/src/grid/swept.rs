@@ -76,22 +76,9 @@ impl OccupancyGrid {
             .ranges
             .iter()
             .map(|&r| {
-                let (range, hit) = if scan.is_return(r) {
-                    let r = r as f64;
-                    if r <= model.max_usable_range {
-                        (r, true)
-                    } else {
-                        (model.max_usable_range, false)
-                    }
-                } else if r.is_finite() && r as f64 >= scan.no_return_range {
-                    (
-                        model.no_return_free_range.min(model.max_usable_range),
-                        false,
-                    )
-                } else {
-                    return None;
-                };
-                (range > 0.0).then_some(Reach { range, hit })
+                model
+                    .beam_reach(scan, r)
+                    .map(|(range, hit)| Reach { range, hit })
             })
             .collect();
         let used = reaches.iter().flatten().count();

@@ -24,6 +24,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod detect;
 pub mod filter;
 pub mod matcher;
 pub mod resample;

@@ -3,6 +3,10 @@
 //! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and `expected_map.png`; on
 //! request, expected-map snapshots `em_XXXXX.png` along the way.
 //!
+//! Each row also goes through the loop-closure detectors of
+//! [`emslam_slam::detect`] (EMMI, N_eff, particle area): their firings are columns
+//! of `metrics.csv`, lists in the summary and green lines in `uncertainty.png`.
+//!
 //! Only the time spent in `measure` is counted as metrics time, so the summary can
 //! state what the measures cost next to the mapping itself. Every figure in the CSV
 //! is deterministic (no timings in it), so runs can be compared byte for byte.
@@ -17,6 +21,7 @@ use serde_json::json;
 use emslam_io::carmen::LaserReading;
 use emslam_io::mapimage;
 use emslam_io::plot::{self, Panel, StepPlot};
+use emslam_slam::detect::{ClosureFlags, DetectorsConfig, LoopClosureDetectors};
 use emslam_slam::uncertainty::{StepMeasures, UncertaintyConfig, measure, measure_with_map};
 use emslam_slam::{Rbpf, StepReport};
 
@@ -35,6 +40,7 @@ struct Row {
     resampled: bool,
     n_eff_before_resampling: f64,
     measures: StepMeasures,
+    closures: ClosureFlags,
 }
 
 /// Collects the measures during a mapping run and writes them out at the end.
@@ -43,6 +49,7 @@ pub struct MetricsRecorder {
     every: usize,
     snapshots: usize,
     config: UncertaintyConfig,
+    detectors: LoopClosureDetectors,
     rows: Vec<Row>,
     resampling_updates: Vec<usize>,
     distance_m: f64,
@@ -62,6 +69,8 @@ impl MetricsRecorder {
             every,
             snapshots,
             config: UncertaintyConfig::default(),
+            detectors: LoopClosureDetectors::new(&DetectorsConfig::default())
+                .expect("the default detectors are valid"),
             rows: Vec::new(),
             resampling_updates: Vec::new(),
             distance_m: 0.0,
@@ -118,6 +127,7 @@ impl MetricsRecorder {
         if row_due {
             self.measure_s += elapsed;
             self.last_measure_s = elapsed;
+            let closures = self.detectors.push(&measures, report.n_eff);
             self.rows.push(Row {
                 update,
                 scan,
@@ -126,6 +136,7 @@ impl MetricsRecorder {
                 resampled: report.resampled,
                 n_eff_before_resampling: report.n_eff,
                 measures,
+                closures,
             });
         }
         if let Some(em) = em {
@@ -171,7 +182,19 @@ impl MetricsRecorder {
             self.write_plot()?;
         }
         let rows = self.rows.len();
+        let fired = |f: fn(&ClosureFlags) -> bool| -> Vec<serde_json::Value> {
+            self.rows
+                .iter()
+                .filter(|r| f(&r.closures))
+                .map(|r| json!({"update": r.update, "scan": r.scan, "timestamp": r.timestamp, "distance_m": r.distance_m}))
+                .collect()
+        };
         Ok(json!({
+            "loop_closures_detected": {
+                "emmi": fired(|c| c.emmi),
+                "n_eff": fired(|c| c.n_eff),
+                "particle_area": fired(|c| c.particle_area),
+            },
             "metrics_every": self.every,
             "metrics_rows": rows,
             "metrics_time_s": self.measure_s,
@@ -194,13 +217,13 @@ impl MetricsRecorder {
                  joint_entropy_nats,joint_path_term_nats,joint_map_term_nats,\
                  path_entropy_nats,n_eff,particle_area_m2,resampled,\
                  n_eff_before_resampling,path_entropy_xy_nats,em_area_m2,\
-                 joint_map_region_cells"
+                 joint_map_region_cells,closure_emmi,closure_n_eff,closure_particle_area"
             )?;
             for r in &self.rows {
                 let m = &r.measures;
                 writeln!(
                     w,
-                    "{},{},{:.6},{:.4},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    "{},{},{:.6},{:.4},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                     r.update,
                     r.scan,
                     r.timestamp,
@@ -219,6 +242,9 @@ impl MetricsRecorder {
                     m.path_entropy_xy_nats,
                     m.em_area_m2,
                     m.joint_map_region_cells,
+                    u8::from(r.closures.emmi),
+                    u8::from(r.closures.n_eff),
+                    u8::from(r.closures.particle_area),
                 )?;
             }
             Ok(())
@@ -238,22 +264,38 @@ impl MetricsRecorder {
             column(|m| m.particle_area_m2),
         );
         let markers: Vec<f64> = self.resampling_updates.iter().map(|&u| u as f64).collect();
+        let events = |f: fn(&ClosureFlags) -> bool| -> Vec<f64> {
+            self.rows
+                .iter()
+                .filter(|r| f(&r.closures))
+                .map(|r| r.update as f64)
+                .collect()
+        };
+        let (emmi_events, n_eff_events, area_events) = (
+            events(|c| c.emmi),
+            events(|c| c.n_eff),
+            events(|c| c.particle_area),
+        );
         let panels = [
             Panel {
                 title: "EMMI: mean information of the expected map (bits/cell)",
                 values: &emmi,
+                events: &emmi_events,
             },
             Panel {
                 title: "joint path-map entropy, eq. (11) (nats)",
                 values: &joint,
+                events: &[],
             },
             Panel {
                 title: "effective sample size N_eff (after resampling)",
                 values: &n_eff,
+                events: &n_eff_events,
             },
             Panel {
                 title: "particle area, 99.7 % ellipse of x-y (m²)",
                 values: &area,
+                events: &area_events,
             },
         ];
         let path = self.out.join("uncertainty.png");
@@ -261,7 +303,7 @@ impl MetricsRecorder {
             &path,
             &StepPlot {
                 x: &x,
-                x_label: "filter update (red lines: resampling)",
+                x_label: "filter update (red lines: resampling; green: loop closure detected)",
                 panels: &panels,
                 markers: &markers,
                 width: 1200,

@@ -4,26 +4,38 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::common::{emslam, stderr};
+use crate::common::{emslam, stderr, stdout};
 
 /// Runs `emslam figure NAME` into a fresh directory and returns the CSV rows as
 /// header → column maps.
 fn figure(name: &str, dir: &Path) -> Vec<BTreeMap<String, String>> {
-    let out = emslam(&[
+    figure_with(name, dir, &[]).0
+}
+
+/// As [`figure`], with more arguments; also returns standard output.
+fn figure_with(name: &str, dir: &Path, extra: &[&str]) -> (Vec<BTreeMap<String, String>>, String) {
+    let mut args = vec![
         "figure",
         name,
         "--out",
         dir.to_str().unwrap(),
         "--seed",
         "1",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let out = emslam(&args);
     assert!(
         out.status.success(),
         "figure {name} failed: {}",
         stderr(&out)
     );
     assert!(dir.join(format!("{name}.png")).is_file());
-    let text = std::fs::read_to_string(dir.join(format!("{name}.csv"))).unwrap();
+    (read_rows(&dir.join(format!("{name}.csv"))), stdout(&out))
+}
+
+/// A CSV file as header → column maps.
+fn read_rows(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
     lines
@@ -190,5 +202,164 @@ fn alignment_peaks_at_zero_error_and_sharper_for_smaller_sigma() {
             drops[0] > drops[1] && drops[1] > drops[2],
             "{axis}: {drops:?}"
         );
+    }
+}
+
+/// Realizations and particles of the ensemble tests: few, to keep CI fast; the
+/// README's figures use the defaults (20 realizations, 30 particles).
+const ENSEMBLE: [&str; 4] = ["--runs", "3", "--particles", "15"];
+
+/// The distance of the true closure, from the summary line "true loop closures at X m".
+fn closure_at(summary: &str) -> f64 {
+    let line = summary
+        .lines()
+        .find(|l| l.contains("true loop closures at"))
+        .unwrap_or_else(|| panic!("no closure line in {summary}"));
+    let x = line.rsplit("at ").next().unwrap().trim_end_matches(" m");
+    x.split(',').next().unwrap().trim().parse().unwrap()
+}
+
+#[test]
+fn loop_emmi_recovers_at_the_closure_while_the_particle_cloud_collapses() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rows, summary) = figure_with("loop", dir.path(), &ENSEMBLE);
+    let c = closure_at(&summary);
+    // Two laps of a 188 m loop: the closure ends the first lap.
+    assert!((175.0..195.0).contains(&c), "{c}");
+    let mean_over = |key: &str, lo: f64, hi: f64| {
+        let v: Vec<f64> = rows
+            .iter()
+            .filter(|r| (lo..=hi).contains(&num(r, "distance_m")))
+            .map(|r| num(r, key))
+            .collect();
+        assert!(!v.is_empty());
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (emmi_before, emmi_after) = (
+        mean_over("emmi_mean", c - 20.0, c),
+        mean_over("emmi_mean", c + 15.0, c + 25.0),
+    );
+    assert!(
+        emmi_after > emmi_before + 0.03,
+        "{emmi_before} → {emmi_after}"
+    );
+    // The second lap is on known ground: EMMI stays up.
+    let emmi_end = mean_over("emmi_mean", c + 100.0, c + 150.0);
+    assert!(emmi_end > emmi_before + 0.03, "{emmi_before} → {emmi_end}");
+    let (area_before, area_after) = (
+        mean_over("particle_area_mean", c - 20.0, c),
+        mean_over("particle_area_mean", c + 15.0, c + 25.0),
+    );
+    assert!(
+        area_after < 0.2 * area_before,
+        "{area_before} → {area_after}"
+    );
+    for r in &rows {
+        for key in [
+            "emmi_std",
+            "n_eff_std",
+            "particle_area_std",
+            "joint_entropy_std",
+        ] {
+            assert!(num(r, key) >= 0.0);
+        }
+        assert!((0.0..=1.0).contains(&num(r, "emmi_mean")));
+    }
+    // Every realization's updates, and the four EM snapshots of the first.
+    let runs = read_rows(&dir.path().join("loop_runs.csv"));
+    let seeds: std::collections::BTreeSet<String> =
+        runs.iter().map(|r| r["seed"].clone()).collect();
+    assert_eq!(seeds.len(), 3);
+    for k in 1..=4 {
+        assert!(dir.path().join(format!("loop_em_{k}.png")).is_file());
+    }
+}
+
+#[test]
+fn detection_scores_every_detector_against_the_true_closures() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rows, _) = figure_with("detection", dir.path(), &ENSEMBLE);
+    let default = |name: &str| {
+        rows.iter()
+            .find(|r| r["detector"] == name && r["default"] == "1")
+            .unwrap_or_else(|| panic!("no default row for {name}"))
+    };
+    for name in ["emmi", "n_eff", "particle_area"] {
+        let r = default(name);
+        assert_eq!(num(r, "closures"), 3.0, "one closure per realization");
+        let rate = num(r, "detection_rate");
+        assert!((0.0..=1.0).contains(&rate));
+        assert_eq!(num(r, "detected") / 3.0, rate);
+    }
+    // The closure is there to be seen: EMMI's rise and the cloud's collapse find it.
+    assert!(num(default("emmi"), "detection_rate") >= 2.0 / 3.0);
+    assert!(num(default("particle_area"), "detection_rate") >= 2.0 / 3.0);
+    // Every default detection is listed with its verdict, and the counts agree.
+    let events = read_rows(&dir.path().join("detection_events.csv"));
+    for name in ["emmi", "n_eff", "particle_area"] {
+        let count = |verdict: &str| {
+            events
+                .iter()
+                .filter(|e| e["detector"] == name && e["verdict"] == verdict)
+                .count() as f64
+        };
+        let r = default(name);
+        assert_eq!(count("detects"), num(r, "detected"));
+        assert_eq!(count("false_alarm"), num(r, "false_alarms"));
+        assert_eq!(count("repeat"), num(r, "repeats"));
+    }
+    // A higher threshold never raises the false alarms of a fall detector by much
+    // more than noise: the sweep is monotone at its ends.
+    let swept = |name: &str| -> Vec<f64> {
+        rows.iter()
+            .filter(|r| r["detector"] == name && r["default"] == "0")
+            .map(|r| num(r, "false_alarms"))
+            .collect()
+    };
+    for name in ["emmi", "n_eff", "particle_area"] {
+        let fa = swept(name);
+        assert!(fa.first() >= fa.last(), "{name}: {fa:?}");
+    }
+}
+
+#[test]
+fn ensembles_do_not_depend_on_the_thread_count() {
+    let run = |threads: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = emslam(&[
+            "--threads",
+            threads,
+            "figure",
+            "detection",
+            "--out",
+            dir.path().to_str().unwrap(),
+            "--runs",
+            "2",
+            "--particles",
+            "8",
+            "--duration",
+            "60",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        ["detection.csv", "detection_events.csv", "detection.png"]
+            .map(|f| std::fs::read(dir.path().join(f)).unwrap())
+    };
+    assert!(run("1") == run("2"));
+}
+
+#[test]
+fn ensembles_refuse_bad_parameters() {
+    for extra in [
+        &["--runs", "0"][..],
+        &["--particles", "0"][..],
+        &["--relations", "x.txt"][..],
+        &["--log", "/nonexistent/log.clf"][..],
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut args = vec!["figure", "loop", "--out", dir.path().to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let out = emslam(&args);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {}", stderr(&out));
+        assert!(!dir.path().join("loop.csv").exists());
     }
 }

@@ -37,6 +37,9 @@ pub struct Panel<'a> {
     pub title: &'a str,
     /// One value per entry of [`StepPlot::x`]; non-finite values break the line.
     pub values: &'a [f64],
+    /// x positions of events of this panel alone (where its loop-closure detector
+    /// fired), drawn as dark green vertical lines.
+    pub events: &'a [f64],
 }
 
 /// Stacked panels against one x axis.
@@ -132,6 +135,7 @@ pub fn render_rgb(plot: &StepPlot<'_>) -> io::Result<Vec<u8>> {
             _ => (0.0, 1.0),
         };
         let marker_style = RGBColor(235, 150, 150).stroke_width(1);
+        let event_style = RGBColor(0, 140, 60).stroke_width(1);
         // One pixel wide: plotters' bitmap backend draws wider lines as polygons that
         // escape the panel on steep segments (a resampling's jump in N_eff).
         let line_style = RGBColor(20, 60, 160).stroke_width(1);
@@ -165,6 +169,15 @@ pub fn render_rgb(plot: &StepPlot<'_>) -> io::Result<Vec<u8>> {
                         .map(|&m| PathElement::new(vec![(m, y0), (m, y1)], marker_style)),
                 )
                 .map_err(plot_error)?;
+            chart
+                .draw_series(
+                    panel
+                        .events
+                        .iter()
+                        .filter(|m| (x0..=x1).contains(*m))
+                        .map(|&m| PathElement::new(vec![(m, y0), (m, y1)], event_style)),
+                )
+                .map_err(plot_error)?;
             // One line per run of finite values, so a gap shows as a gap.
             let points: Vec<(f64, f64)> = plot
                 .x
@@ -195,7 +208,7 @@ pub fn render_rgb(plot: &StepPlot<'_>) -> io::Result<Vec<u8>> {
 /// let plot = StepPlot {
 ///     x: &x,
 ///     x_label: "step",
-///     panels: &[Panel { title: "N_eff", values: &[10.0, 6.0, 3.0, 10.0] }],
+///     panels: &[Panel { title: "N_eff", values: &[10.0, 6.0, 3.0, 10.0], events: &[] }],
 ///     markers: &[3.0],
 ///     width: 400,
 ///     height: 200,
@@ -229,10 +242,12 @@ mod tests {
                 Panel {
                     title: "saw",
                     values: &saw,
+                    events: &[],
                 },
                 Panel {
                     title: "empty",
                     values: &empty,
+                    events: &[],
                 },
             ],
             markers: &[],
@@ -279,10 +294,12 @@ mod tests {
                 Panel {
                     title: "a",
                     values: &a,
+                    events: &[],
                 },
                 Panel {
                     title: "b",
                     values: &b,
+                    events: &[],
                 },
             ],
             markers: &[10.0, 30.0],
@@ -305,6 +322,7 @@ mod tests {
             panels: &[Panel {
                 title: "short",
                 values: &a[..3],
+                events: &[],
             }],
             ..plot
         };

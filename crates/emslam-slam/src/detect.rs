@@ -75,6 +75,9 @@ pub struct DetectorConfig {
     pub window: usize,
     /// Samples without a new extremum after which a fired detector re-arms (≥ 1).
     pub settle: usize,
+    /// Samples at the start that fill the window but never fire: while the map is
+    /// a few scans old every measure swings, and no loop can have closed yet.
+    pub warmup: usize,
 }
 
 impl DetectorConfig {
@@ -85,6 +88,7 @@ impl DetectorConfig {
         threshold: Threshold::Absolute(0.04),
         window: 150,
         settle: 20,
+        warmup: 100,
     };
 
     /// The N_eff detector: N_eff before resampling (as a fraction of the particles)
@@ -94,6 +98,7 @@ impl DetectorConfig {
         threshold: Threshold::Relative(0.5),
         window: 150,
         settle: 20,
+        warmup: 100,
     };
 
     /// The particle-area detector: the 99.7 % area falls to less than half of its
@@ -103,6 +108,7 @@ impl DetectorConfig {
         threshold: Threshold::Relative(0.5),
         window: 150,
         settle: 20,
+        warmup: 100,
     };
 
     /// Checks the threshold is finite and positive (a relative one below 1 for a
@@ -224,7 +230,7 @@ impl ExtremumDetector {
             Threshold::Absolute(t) => t,
             Threshold::Relative(f) => f * reference.abs(),
         };
-        if moved >= needed && moved > 0.0 {
+        if moved >= needed && moved > 0.0 && index >= self.config.warmup {
             self.fired = Some((value, 0));
             return Some(Detection {
                 index,
@@ -324,6 +330,7 @@ mod tests {
         threshold: Threshold::Absolute(1.0),
         window: 5,
         settle: 3,
+        warmup: 0,
     };
 
     #[test]
@@ -359,9 +366,17 @@ mod tests {
             threshold: Threshold::Relative(0.5),
             window: 10,
             settle: 2,
+            warmup: 0,
         };
         assert_eq!(fired(fall, &[4.0, 3.0, 2.5, 1.9, 1.0, 1.0, 1.0]), vec![3]);
         assert!(fired(fall, &[4.0, 3.0, 2.5, 2.1, 2.1]).is_empty());
+    }
+
+    #[test]
+    fn nothing_fires_during_the_warmup() {
+        let warm = DetectorConfig { warmup: 3, ..RISE };
+        assert_eq!(fired(warm, &[0.0, 2.0, 4.0, 6.0, 6.0]), vec![3]);
+        assert_eq!(fired(RISE, &[0.0, 2.0, 4.0, 6.0, 6.0]), vec![1]);
     }
 
     #[test]
@@ -403,6 +418,7 @@ mod tests {
                 threshold: Threshold::Absolute(0.9),
                 window: 7,
                 settle: 1,
+                warmup: 0,
             };
             let series: Vec<f64> = (0..2000).map(|_| rng.random_range(0.0..1.0)).collect();
             // Brute force: the same rule with the window scanned each time.

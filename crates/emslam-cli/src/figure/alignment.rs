@@ -16,7 +16,7 @@ use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use super::plot::{Legend, Panel, Series, line_charts};
+use super::plot::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Range noise of the simulated laser, metres.
 pub const SIGMAS: [f64; 3] = [0.005, 0.02, 0.05];
@@ -197,6 +197,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
         log_x: false,
         log_y: false,
         legend: Legend::LowerMiddle,
+        markers: Vec::new(),
         series: SIGMAS
             .iter()
             .enumerate()
@@ -208,7 +209,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
                     .map(|r| (r.error, r.mean_information))
                     .collect(),
                 color: k,
-                dashed: false,
+                stroke: Stroke::Markers,
             })
             .collect(),
     };

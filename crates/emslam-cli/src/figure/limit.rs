@@ -6,7 +6,7 @@
 use emslam_core::limit::{continuous_mean_information, rasterized_mean_information};
 
 use super::Output;
-use super::plot::{Legend, Panel, Series, line_charts};
+use super::plot::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Circle radii (the range every beam reads), metres.
 pub const RADII: [f64; 2] = [2.0, 5.0];
@@ -97,14 +97,14 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
                     label: format!("grid, σ = {} m", c.sigma),
                     points: c.grids.iter().map(|g| (g.0, g.1)).collect(),
                     color: k,
-                    dashed: false,
+                    stroke: Stroke::Markers,
                 });
                 let (lo, hi) = (CELL_SIZES[CELL_SIZES.len() - 1], CELL_SIZES[0]);
                 series.push(Series {
                     label: format!("eq. (15), σ = {} m", c.sigma),
                     points: vec![(lo, c.limit), (hi, c.limit)],
                     color: k,
-                    dashed: true,
+                    stroke: Stroke::Dashed,
                 });
             }
             Panel {
@@ -114,6 +114,7 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
                 log_x: true,
                 log_y: false,
                 legend: Legend::LowerRight,
+                markers: Vec::new(),
                 series,
             }
         })
@@ -126,6 +127,7 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
         log_x: true,
         log_y: true,
         legend: Legend::LowerRight,
+        markers: Vec::new(),
         series: cases
             .iter()
             .enumerate()
@@ -137,7 +139,7 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
                     .map(|g| (g.0, (g.1 - c.limit).abs()))
                     .collect(),
                 color: k,
-                dashed: false,
+                stroke: Stroke::Markers,
             })
             .collect(),
     });

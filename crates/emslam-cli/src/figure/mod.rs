@@ -7,7 +7,10 @@
 
 mod alignment;
 mod consistency;
+mod detection;
+mod ensemble;
 mod limit;
+mod loops;
 pub mod plot;
 mod resolution;
 
@@ -27,9 +30,30 @@ pub struct FigureArgs {
     /// Directory for NAME.png and NAME.csv (created if missing).
     #[arg(long, default_value = ".")]
     out: PathBuf,
-    /// Seed of every random draw (simulated range noise, true offsets).
+    /// Seed of every random draw (simulated range noise, true offsets); `loop` and
+    /// `detection` use SEED, SEED+1, … for their realizations.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Realizations of the filter (`loop`, `detection`).
+    #[arg(long, default_value_t = 20)]
+    runs: usize,
+    /// Particles of the filter (`loop`, `detection`).
+    #[arg(long, default_value_t = 30)]
+    particles: usize,
+    /// Laps of the `loop` world (`loop`, `detection`).
+    #[arg(long, default_value_t = 2)]
+    laps: u32,
+    /// Cap on simulated time, seconds (`loop`, `detection`; for quick checks).
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Run `loop` or `detection` on this CARMEN log instead of the simulator
+    /// (realizations then differ in the filter's seed only).
+    #[arg(long, value_name = "LOG")]
+    log: Option<PathBuf>,
+    /// With --log: the log's relations file, whose pairs of scans far apart in time
+    /// mark the true revisits.
+    #[arg(long, value_name = "FILE", requires = "log")]
+    relations: Option<PathBuf>,
 }
 
 /// The figures `emslam figure` can make.
@@ -43,6 +67,12 @@ enum FigureName {
     Resolution,
     /// Fig. 6: MI of a fused map against injected pose error, per range noise σ.
     Alignment,
+    /// Fig. 8: EMMI, joint entropy, N_eff and particle area over N realizations on
+    /// two laps of the `loop` world (or a log), mean ± 2σ, with EM snapshots.
+    Loop,
+    /// Loop-closure detection from EMMI, N_eff and particle area over N
+    /// realizations: detection rate, false alarms per 100 m, delay.
+    Detection,
 }
 
 impl FigureName {
@@ -52,6 +82,8 @@ impl FigureName {
             FigureName::Limit => "limit",
             FigureName::Resolution => "resolution",
             FigureName::Alignment => "alignment",
+            FigureName::Loop => "loop",
+            FigureName::Detection => "detection",
         }
     }
 }
@@ -69,6 +101,16 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
         FigureName::Limit => limit::run(&out)?,
         FigureName::Resolution => resolution::run(&out, args.seed)?,
         FigureName::Alignment => alignment::run(&out, args.seed)?,
+        FigureName::Loop | FigureName::Detection => {
+            let started = std::time::Instant::now();
+            let ensemble = ensemble_of(&args)?;
+            let seconds = started.elapsed().as_secs_f64();
+            if args.name == FigureName::Loop {
+                loops::run(&out, &ensemble, seconds)?
+            } else {
+                detection::run(&out, &ensemble, seconds)?
+            }
+        }
     };
     println!("{summary}");
     println!(
@@ -77,6 +119,22 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
         out.path("csv").display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The realizations `loop` and `detection` are computed from.
+fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
+    let spec = ensemble::EnsembleSpec {
+        runs: args.runs,
+        seed: args.seed,
+        particles: args.particles,
+        laps: args.laps,
+        duration_s: args.duration,
+        snapshots: args.name == FigureName::Loop,
+    };
+    match &args.log {
+        Some(log) => ensemble::on_log(&spec, log, args.relations.as_deref()),
+        None => ensemble::simulated(&spec),
+    }
 }
 
 /// Where one figure's files go.

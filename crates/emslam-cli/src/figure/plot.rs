@@ -43,8 +43,30 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Index into the palette (curves that belong together share one).
     pub color: usize,
-    /// Dashed (for reference values such as limits) instead of solid with markers.
-    pub dashed: bool,
+    /// How the curve is drawn.
+    pub stroke: Stroke,
+}
+
+/// How a [`Series`] is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stroke {
+    /// A solid line with a dot at each point (few points, each a measurement).
+    Markers,
+    /// A solid line (many points, such as a per-step series).
+    Line,
+    /// A dashed line (reference values such as limits, confidence bands).
+    Dashed,
+}
+
+/// A vertical line across a chart, marking an event (a true loop closure).
+#[derive(Clone, Debug)]
+pub struct Marker {
+    /// Where, in x.
+    pub x: f64,
+    /// Index into the palette.
+    pub color: usize,
+    /// Legend text (the first marker with a given text gets the legend entry).
+    pub label: String,
 }
 
 /// One chart: axes, labels and its curves.
@@ -64,6 +86,8 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Where the legend goes (pick the corner the curves leave empty).
     pub legend: Legend,
+    /// Vertical lines drawn under the curves.
+    pub markers: Vec<Marker>,
 }
 
 /// Legend placement inside a chart.
@@ -175,31 +199,51 @@ fn draw_panel<DB: DrawingBackend>(
                 .y_label_formatter(&|v| tick(*v))
                 .draw()
                 .map_err(plot_error)?;
+            let mut labelled: Vec<&str> = Vec::new();
+            for m in &panel.markers {
+                let color = PALETTE[m.color % PALETTE.len()];
+                let style = ShapeStyle::from(&color.mix(0.6)).stroke_width(2);
+                let drawn = chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![(m.x, ys.0), (m.x, ys.1)],
+                        style,
+                    )))
+                    .map_err(plot_error)?;
+                if !labelled.contains(&m.label.as_str()) {
+                    labelled.push(&m.label);
+                    drawn
+                        .label(m.label.as_str())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                }
+            }
             for s in &panel.series {
                 let color = PALETTE[s.color % PALETTE.len()];
                 let style = ShapeStyle::from(&color).stroke_width(2);
                 let points = s.points.clone();
-                let drawn = if s.dashed {
-                    chart.draw_series(DashedLineSeries::new(points, 8, 5, style))
-                } else {
-                    chart
-                        .draw_series(LineSeries::new(points.clone(), style))
-                        .map_err(plot_error)?;
-                    chart.draw_series(
-                        points
-                            .into_iter()
-                            .map(|p| Circle::new(p, 3, ShapeStyle::from(&color).filled())),
-                    )
+                let drawn = match s.stroke {
+                    Stroke::Dashed => chart.draw_series(DashedLineSeries::new(points, 8, 5, style)),
+                    Stroke::Line => chart.draw_series(LineSeries::new(points, style)),
+                    Stroke::Markers => {
+                        chart
+                            .draw_series(LineSeries::new(points.clone(), style))
+                            .map_err(plot_error)?;
+                        chart.draw_series(
+                            points
+                                .into_iter()
+                                .map(|p| Circle::new(p, 3, ShapeStyle::from(&color).filled())),
+                        )
+                    }
                 };
-                drawn
-                    .map_err(plot_error)?
-                    .label(s.label.as_str())
-                    .legend(move |(x, y)| {
+                let drawn = drawn.map_err(plot_error)?;
+                // An empty label keeps a curve out of the legend (the lower of a band).
+                if !s.label.is_empty() {
+                    drawn.label(s.label.as_str()).legend(move |(x, y)| {
                         PathElement::new(
                             vec![(x, y), (x + 18, y)],
                             ShapeStyle::from(&color).stroke_width(2),
                         )
                     });
+                }
             }
             chart
                 .configure_series_labels()
@@ -246,7 +290,7 @@ fn tick(v: f64) -> String {
     // Tick positions are computed, so zero can arrive as ±1e-16.
     if a < 1e-12 {
         "0".into()
-    } else if !(1e-3..1e5).contains(&a) {
+    } else if !(1e-3..1e7).contains(&a) {
         format!("{v:.0e}")
     } else {
         // Up to four significant digits, without trailing zeros.

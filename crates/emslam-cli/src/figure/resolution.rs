@@ -19,7 +19,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use super::plot::{Legend, Panel, Series, line_charts};
+use super::plot::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Cell sizes, metres, coarse to fine (the paper's 128 cm … 0.25 cm).
 pub const CELL_SIZES: [f64; 10] = [
@@ -204,7 +204,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
                     .map(|r| (r.cell_size, value(r)))
                     .collect(),
                 color: k,
-                dashed: false,
+                stroke: Stroke::Markers,
             })
             .collect()
     };
@@ -216,6 +216,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
             log_x: true,
             log_y: false,
             legend: Legend::UpperRight,
+            markers: Vec::new(),
             series: curves(|r| r.mean_information),
         },
         Panel {
@@ -225,6 +226,7 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
             log_x: true,
             log_y: true,
             legend: Legend::UpperRight,
+            markers: Vec::new(),
             series: curves(|r| r.entropy_bits),
         },
     ];

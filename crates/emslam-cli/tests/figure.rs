@@ -363,3 +363,45 @@ fn ensembles_refuse_bad_parameters() {
         assert!(!dir.path().join("loop.csv").exists());
     }
 }
+
+#[test]
+fn loop_runs_on_a_log_with_only_the_filter_seed_changing() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("short.clf");
+    let out = emslam(&[
+        "simulate",
+        "loop",
+        "--out",
+        log.to_str().unwrap(),
+        "--duration",
+        "40",
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let fig = dir.path().join("fig");
+    let (rows, summary) = figure_with(
+        "loop",
+        &fig,
+        &[
+            "--log",
+            log.to_str().unwrap(),
+            "--runs",
+            "2",
+            "--particles",
+            "8",
+        ],
+    );
+    assert!(summary.contains("2 realizations on short.clf"), "{summary}");
+    // No relations: no closure to mark, snapshots at the quarters of the run.
+    assert!(summary.contains("no closure"), "{summary}");
+    assert!(rows.len() > 20);
+    let runs = read_rows(&fig.join("loop_runs.csv"));
+    let seeds: std::collections::BTreeSet<String> =
+        runs.iter().map(|r| r["seed"].clone()).collect();
+    assert_eq!(seeds.len(), 2);
+    // The same data for both seeds: the same scans trigger the first updates.
+    assert_eq!(runs[0]["scan"], "0");
+    for k in 1..=4 {
+        assert!(fig.join(format!("loop_em_{k}.png")).is_file());
+    }
+}

@@ -78,4 +78,73 @@ fn aces_is_accurate() {
     println!("aces: {trans:.4} m, {rot:.3} deg");
     // GMapping (30 particles): 0.055–0.060 m, 1.08–1.11 deg.
     assert!(trans < 0.08 && rot < 1.08, "aces error {trans} m {rot} deg");
+    closures_are_detected_at_the_revisits(tmp.path(), &rel);
+}
+
+/// The revisits of a relations file: the later time of each relation spanning at
+/// least 120 s, grouped into returns 30 s apart (as `emslam figure detection`).
+fn revisits(relations: &std::path::Path) -> Vec<f64> {
+    let mut later: Vec<f64> = std::fs::read_to_string(relations)
+        .unwrap()
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<f64> = l
+                .split_whitespace()
+                .take(2)
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            (f.len() == 2 && (f[1] - f[0]).abs() >= 120.0).then(|| f[0].max(f[1]))
+        })
+        .collect();
+    later.sort_by(f64::total_cmp);
+    let mut events: Vec<f64> = Vec::new();
+    for (i, &t) in later.iter().enumerate() {
+        if i == 0 || t - later[i - 1] > 30.0 {
+            events.push(t);
+        }
+    }
+    events
+}
+
+/// `emslam map` marks loop closures (summary.json) near the log's revisits: on aces
+/// the particle-area detector finds every one of the 5 revisits (within 30 s before
+/// to 100 s after), and EMMI's detector fires at least once near one.
+fn closures_are_detected_at_the_revisits(out: &std::path::Path, relations: &std::path::Path) {
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let detected = &summary["uncertainty"]["loop_closures_detected"];
+    let times = |name: &str| -> Vec<f64> {
+        detected[name]
+            .as_array()
+            .unwrap_or_else(|| panic!("no {name} detections in {detected}"))
+            .iter()
+            .map(|d| d["timestamp"].as_f64().unwrap())
+            .collect()
+    };
+    let events = revisits(relations);
+    assert_eq!(events.len(), 5, "{events:?}");
+    let found = |name: &str| {
+        let t = times(name);
+        events
+            .iter()
+            .filter(|&&e| t.iter().any(|&d| (e - 30.0..=e + 100.0).contains(&d)))
+            .count()
+    };
+    let (area, emmi) = (found("particle_area"), found("emmi"));
+    println!("aces revisits detected: particle area {area}/5, EMMI {emmi}/5");
+    assert_eq!(area, 5);
+    assert!(emmi >= 1);
+    // The CSV carries the same detections.
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == "closure_particle_area")
+        .unwrap();
+    let flagged = csv
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(col) == Some("1"))
+        .count();
+    assert_eq!(flagged, times("particle_area").len());
 }

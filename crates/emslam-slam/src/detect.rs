@@ -81,18 +81,21 @@ pub struct DetectorConfig {
 }
 
 impl DetectorConfig {
-    /// The EMMI detector: a rise of 0.04 bits/cell above the minimum of the last
-    /// 150 samples.
+    /// The EMMI detector: a rise of 0.08 bits/cell above the minimum of the last
+    /// 150 samples. The three defaults are the best points of each detector's
+    /// threshold sweep over 20 realizations of two laps of the simulated `loop`
+    /// (`emslam figure detection`): detection rate against false alarms per 100 m.
     pub const EMMI: DetectorConfig = DetectorConfig {
         direction: Direction::Rise,
-        threshold: Threshold::Absolute(0.04),
+        threshold: Threshold::Absolute(0.08),
         window: 150,
         settle: 20,
         warmup: 100,
     };
 
     /// The N_eff detector: N_eff before resampling (as a fraction of the particles)
-    /// falls to less than half of its maximum over the last 150 samples.
+    /// falls to less than half of its maximum over the last 150 samples — which,
+    /// with resampling at N_eff < M/2, is the detector of a resampling.
     pub const N_EFF: DetectorConfig = DetectorConfig {
         direction: Direction::Fall,
         threshold: Threshold::Relative(0.5),
@@ -101,11 +104,11 @@ impl DetectorConfig {
         warmup: 100,
     };
 
-    /// The particle-area detector: the 99.7 % area falls to less than half of its
-    /// maximum over the last 150 samples.
+    /// The particle-area detector: the 99.7 % area falls to less than a tenth of
+    /// its maximum over the last 150 samples.
     pub const PARTICLE_AREA: DetectorConfig = DetectorConfig {
         direction: Direction::Fall,
-        threshold: Threshold::Relative(0.5),
+        threshold: Threshold::Relative(0.9),
         window: 150,
         settle: 20,
         warmup: 100,

@@ -25,6 +25,7 @@
 //!     threshold: Threshold::Absolute(0.05),
 //!     window: 50,
 //!     settle: 10,
+//!     warmup: 0,
 //! })
 //! .unwrap();
 //! // A slow fall, then a sharp recovery: one detection, at the sample where the

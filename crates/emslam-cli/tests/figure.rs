@@ -354,6 +354,7 @@ fn ensembles_refuse_bad_parameters() {
         &["--particles", "0"][..],
         &["--relations", "x.txt"][..],
         &["--log", "/nonexistent/log.clf"][..],
+        &["--config", "/nonexistent/filter.toml"][..],
     ] {
         let dir = tempfile::tempdir().unwrap();
         let mut args = vec!["figure", "loop", "--out", dir.path().to_str().unwrap()];

@@ -57,8 +57,8 @@ pub struct EnsembleSpec {
     pub runs: usize,
     /// Seed of the first realization; realization `r` uses `seed + r`.
     pub seed: u64,
-    /// Particles of the filter.
-    pub particles: usize,
+    /// The filter's configuration; its seed is replaced by each realization's.
+    pub filter: RbpfConfig,
     /// Laps of the `loop` world (simulator only).
     pub laps: u32,
     /// Cap on simulated time, seconds (simulator only; for quick checks).
@@ -156,7 +156,7 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
     // it changes with what the particles observe, not with the tiles they allocate.
     let region = {
         let b = world.bounds();
-        let res = RbpfConfig::default().grid.resolution;
+        let res = spec.filter.grid.resolution;
         let cell = |v: f64| (v / res).floor() as i32;
         JointMapRegion::Rect(CellRect {
             min: CellIndex {
@@ -201,7 +201,7 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
                 (spec.snapshots && r == 0).then(|| snapshot_moments(&closures_m, total_m));
             realize(
                 seed,
-                spec.particles,
+                &spec.filter,
                 &inputs,
                 Some(&truth),
                 moments.as_deref(),
@@ -270,7 +270,7 @@ pub fn on_log(
                 (spec.snapshots && r == 0).then(|| snapshot_moments(&closures_m, total_m));
             realize(
                 spec.seed + r as u64,
-                spec.particles,
+                &spec.filter,
                 &inputs,
                 None,
                 moments.as_deref(),
@@ -334,7 +334,7 @@ fn snapshot_moments(closures_m: &[f64], total_m: f64) -> Vec<(String, f64)> {
 /// One realization: the filter over `inputs` with measures at every update.
 fn realize(
     seed: u64,
-    particles: usize,
+    filter: &RbpfConfig,
     inputs: &[Input],
     truth: Option<&[Stamped]>,
     moments: Option<&[(String, f64)]>,
@@ -342,9 +342,8 @@ fn realize(
 ) -> anyhow::Result<Realization> {
     let started = Instant::now();
     let config = RbpfConfig {
-        particles,
         seed,
-        ..RbpfConfig::default()
+        ..filter.clone()
     };
     config.validate().context("invalid parameters")?;
     let measures_config = UncertaintyConfig {

@@ -37,9 +37,12 @@ pub struct FigureArgs {
     /// Realizations of the filter (`loop`, `detection`).
     #[arg(long, default_value_t = 20)]
     runs: usize,
-    /// Particles of the filter (`loop`, `detection`).
-    #[arg(long, default_value_t = 30)]
-    particles: usize,
+    /// Particles of the filter (`loop`, `detection`; overrides --config).
+    #[arg(long)]
+    particles: Option<usize>,
+    /// Filter configuration TOML, as for `emslam map --config` (`loop`, `detection`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Laps of the `loop` world (`loop`, `detection`).
     #[arg(long, default_value_t = 2)]
     laps: u32,
@@ -123,10 +126,17 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
 
 /// The realizations `loop` and `detection` are computed from.
 fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
+    let mut filter = crate::util::load_config(args.config.as_deref())?;
+    if let Some(n) = args.particles {
+        filter.particles = n;
+    }
+    filter
+        .validate()
+        .context("invalid command-line parameters")?;
     let spec = ensemble::EnsembleSpec {
         runs: args.runs,
         seed: args.seed,
-        particles: args.particles,
+        filter,
         laps: args.laps,
         duration_s: args.duration,
         snapshots: args.name == FigureName::Loop,

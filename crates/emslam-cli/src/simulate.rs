@@ -247,16 +247,20 @@ pub fn write_log(path: &Path, scenario: &Scenario, run: &SimulatedRun) -> anyhow
     .with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Writes the true robot pose at every scan as a `timestamp x y theta` file.
-pub fn write_truth(path: &Path, run: &SimulatedRun) -> anyhow::Result<()> {
-    let stamped: Vec<Stamped> = run
-        .steps
+/// The true robot pose at every scan.
+pub fn truth_of(run: &SimulatedRun) -> Vec<Stamped> {
+    run.steps
         .iter()
         .map(|s| Stamped {
             timestamp: s.timestamp,
             pose: s.world_from_robot,
         })
-        .collect();
+        .collect()
+}
+
+/// Writes the true robot pose at every scan as a `timestamp x y theta` file.
+pub fn write_truth(path: &Path, run: &SimulatedRun) -> anyhow::Result<()> {
+    let stamped = truth_of(run);
     emslam_io::write_atomically(path, |w| write_trajectory(w, &stamped))
         .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -35,7 +35,7 @@ use emslam_slam::uncertainty::{
 use emslam_slam::{MappingSession, RbpfConfig};
 
 use crate::eval::ate;
-use crate::simulate::world_and_start;
+use crate::simulate::{truth_of, world_and_start};
 
 /// A true revisit is a return within this distance of a place left at least
 /// [`REVISIT_SEPARATION_M`] of travel earlier (the sim's ground truth).
@@ -189,14 +189,7 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
                     scan: s.scan.clone(),
                 })
                 .collect();
-            let truth: Vec<Stamped> = sim
-                .steps
-                .iter()
-                .map(|s| Stamped {
-                    timestamp: s.timestamp,
-                    pose: s.world_from_robot,
-                })
-                .collect();
+            let truth = truth_of(&sim);
             let moments =
                 (spec.snapshots && r == 0).then(|| snapshot_moments(&closures_m, total_m));
             realize(

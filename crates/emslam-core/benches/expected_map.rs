@@ -195,7 +195,7 @@ fn main() {
     for g in &particles[1..] {
         for (t, tile) in g.tiles() {
             if let Some(r) = first.tile(t).filter(|r| !std::sync::Arc::ptr_eq(r, tile)) {
-                for (a, b) in tile.cells.chunks(8).zip(r.cells.chunks(8)) {
+                for (a, b) in tile.cells().chunks(8).zip(r.cells().chunks(8)) {
                     chunks += 1;
                     differing += u64::from(a != b);
                 }

@@ -44,7 +44,7 @@ use crate::grid::cells::p_occupied_table;
 use crate::grid::tiles::{CellIndex, TILE_CELLS, TILE_SIDE, Tile, TileIndex};
 use crate::information::{
     CellSums, EntropyMemo, EntropyRegion, GridInformation, OBSERVED_TOLERANCE, entropy_table_bits,
-    information_over,
+    histogram, information_over,
 };
 
 /// Why a set of weights cannot be normalised into a probability distribution.
@@ -176,8 +176,14 @@ pub struct ExpectedMapStats {
     /// (particle, tile) pairs examined, i.e. allocated tiles summed over the
     /// particles with non-zero weight.
     pub tile_references: usize,
-    /// Particle cells read (`distinct_tiles_visited × TILE_CELLS`).
+    /// Particle cells read cell by cell: `TILE_CELLS` for every distinct tile except
+    /// those of [`ExpectedMapStats::summarized_tiles`].
     pub cells_visited: u64,
+    /// Tile indices held through one tile by every weighted particle, whose figures
+    /// came from that tile's remembered [`crate::grid::tiles::TileSummary`] without
+    /// reading its cells (beyond computing the summary once after the tile's last
+    /// write).
+    pub summarized_tiles: usize,
 }
 
 /// The expected map: occupancy probabilities (`f32`) in tiles on the global lattice.
@@ -346,6 +352,7 @@ fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, E
         distinct_tiles_visited,
         tile_references: references.len(),
         cells_visited: (distinct_tiles_visited * TILE_CELLS) as u64,
+        summarized_tiles: 0,
     };
     (jobs, stats)
 }
@@ -363,16 +370,21 @@ fn run_jobs(
 ) -> (Vec<(TileIndex, EmTile)>, ExpectedMapSummary) {
     let outcomes: Vec<(Option<EmTile>, TileOutcome)> = jobs
         .par_iter()
-        .map_init(EntropyMemo::new, |memo, job| {
+        .map_init(Scratch::new, |scratch, job| {
             let mut out = materialize.then(zeroed_tile);
-            let outcome = expected_tile(&job.groups, out.as_deref_mut(), memo);
+            let outcome = expected_tile(&job.groups, out.as_deref_mut(), scratch);
             (out, outcome)
         })
         .collect();
     let mut em = CellSums::default();
     let mut particle_information = 0.0;
     let mut tiles = Vec::with_capacity(if materialize { jobs.len() } else { 0 });
+    let mut stats = stats;
     for (job, (out, outcome)) in jobs.iter().zip(outcomes) {
+        if outcome.summarized {
+            stats.summarized_tiles += 1;
+            stats.cells_visited -= TILE_CELLS as u64;
+        }
         em.add(&outcome.em);
         particle_information += outcome.particle_information_bits;
         if let Some(tile) = out {
@@ -466,6 +478,8 @@ struct TileOutcome {
     em: CellSums,
     /// `Σ_g W_g I(tile_g)`, bits.
     particle_information_bits: f64,
+    /// Whether the figures are a tile's remembered ones (no cell was read).
+    summarized: bool,
 }
 
 /// Information of every cell value (`1 − H`, bits; 0 for unknown), index =
@@ -475,26 +489,85 @@ static INFORMATION_BITS: LazyLock<[f64; 256]> = LazyLock::new(|| {
     std::array::from_fn(|v| 1.0 - h[v])
 });
 
+/// Working memory of [`expected_tile`], one per rayon task, reused from tile to tile
+/// so that no tile index pays for allocating and clearing it.
+struct Scratch {
+    /// `Σ W_g (p_g − 0.5)` per cell over the tiles that differ from the reference in
+    /// that cell's chunk. Zero between calls: a call clears the chunks it used.
+    acc: Vec<f64>,
+    memo: EntropyMemo,
+    /// Bits of the last total weight `W` found to leave the probability table as it
+    /// is (`(0.5 + W (p − 0.5)) as f32 == p` for every cell value; see
+    /// [`table_is_exact`]). Tiles held by every particle all carry the same total.
+    exact_total: Option<u64>,
+}
+
+impl Scratch {
+    fn new() -> Self {
+        Scratch {
+            acc: vec![0.0; TILE_CELLS],
+            memo: EntropyMemo::new(),
+            exact_total: None,
+        }
+    }
+
+    /// Whether a tile held with total weight `total` by all the particles at its index
+    /// is, cell for cell, its own expected map.
+    fn is_exact(&mut self, total: f64) -> bool {
+        if self.exact_total == Some(total.to_bits()) {
+            return true;
+        }
+        let exact = table_is_exact(total);
+        if exact {
+            self.exact_total = Some(total.to_bits());
+        }
+        exact
+    }
+}
+
+/// Whether the expected-map value `(0.5 + W (p(v) − 0.5)) as f32` of a cell that
+/// reads `v` in every tile at its index is `p(v)` itself, for every value `v`. True
+/// when `W` is 1 to rounding (normalised weights summed in any order), which is when
+/// the cached figures of a tile are those of its expected map.
+fn table_is_exact(total: f64) -> bool {
+    let p_table = p_occupied_table();
+    CENTRED_P
+        .iter()
+        .zip(p_table)
+        .all(|(&c, &p)| (0.5 + total * c) as f32 == p)
+}
+
 /// The expected map over one tile index, `0.5 + Σ_g W_g (p_g − 0.5)` for every cell,
 /// measured as it is computed (and stored in `out`, if given).
 ///
-/// The distinct tiles at one index are mostly copies of one ancestor that differ in
-/// the cells their particles rewrote since. So each tile is compared with the first
-/// one, `r`, a chunk of cells at a time (a cheap comparison of a few bytes): where a
-/// chunk equals `r`'s, its weight is only added to that chunk's weight on `r`, and the
-/// table look-ups for those cells are made once, at the end, for all such tiles
-/// together; only differing chunks are looked up tile by tile. Tiles are read one
-/// after the other, front to back, which is what the hardware prefetches best (the
-/// tiles of a filter's particles do not fit in the L2 cache). A chunk where no tile
-/// differs from `r` and the weights sum to 1 is `r` itself, whose cell entropies come
-/// from the table, and a chunk unknown in every tile is skipped. Every term is added
-/// in a fixed order (tiles in particle order), so the result does not depend on who
-/// runs it; the cell values are bitwise those of the stored map, and the sums agree
-/// with a separate pass over it to rounding (they are added lane by lane).
+/// Its cost follows how much the tiles disagree, not the tile's size:
+///
+/// * A tile index held through one tile by every weighted particle is its own
+///   expected map (checked by [`table_is_exact`]), so its figures, and its share of
+///   `Σ_g W_g I(tile_g)`, are that tile's remembered ones ([`Tile::summary`]): no
+///   cell is read.
+/// * Otherwise the distinct tiles are mostly copies of one ancestor that differ in
+///   the cells their particles rewrote since. Each tile is compared with the first
+///   one, `r`, a chunk of cells at a time (a cheap comparison of a few bytes): a
+///   chunk equal to `r`'s costs nothing more, its weight being part of the weight
+///   on `r` (the total less the weight of the tiles that differ there); only
+///   differing chunks are looked up tile by tile. Tiles are read one after the
+///   other, front to back, which is what the hardware prefetches best.
+/// * A chunk where no tile differs from `r` ("pure") holds cells whose expected
+///   value depends on `r`'s value alone, so such cells are only counted by value and
+///   each value present is measured once. Only the other chunks are measured cell by
+///   cell. `Σ_g W_g I(tile_g)` is summed from the same reads.
+///
+/// Every term is added in a fixed order (tiles in particle order, values in value
+/// order, differing cells lane by lane in cell order), so the result does not depend
+/// on who runs it. The cell values are bitwise those of the stored map, and the sums
+/// agree with a separate pass over it to rounding. The one-tile case gives bitwise
+/// what the general case gives for the same tile (its cached figures are summed by
+/// value in the same way).
 fn expected_tile(
     groups: &[(&Tile, f64)],
     mut out: Option<&mut [f32; TILE_CELLS]>,
-    memo: &mut EntropyMemo,
+    scratch: &mut Scratch,
 ) -> TileOutcome {
     const LANES: usize = 8;
     const CHUNKS: usize = TILE_CELLS / LANES;
@@ -504,7 +577,7 @@ fn expected_tile(
     let information = &*INFORMATION_BITS;
     let entropy = entropy_table_bits();
     let p_table = p_occupied_table();
-    let Some((&(reference, reference_weight), others)) = groups.split_first() else {
+    let Some((&(reference, _), others)) = groups.split_first() else {
         if let Some(o) = out {
             o.fill(0.5);
         }
@@ -515,22 +588,47 @@ fn expected_tile(
                 ..CellSums::default()
             },
             particle_information_bits: 0.0,
+            summarized: false,
         };
     };
-    let (reference_chunks, _) = reference.cells.as_chunks::<LANES>();
-    let (reference_rows, _) = reference.cells.as_chunks::<ROW>();
-    let mut weight_on_reference = [reference_weight; CHUNKS];
-    let mut pure = [true; CHUNKS];
-    let mut acc = vec![0.0f64; TILE_CELLS];
+    // In group order; the weight of a pure chunk below is summed in the same order,
+    // so it is bitwise this total.
+    let total = groups.iter().fold(0.0, |sum, &(_, weight)| sum + weight);
+    if others.is_empty() && scratch.is_exact(total) {
+        if let Some(o) = out {
+            for (p, &v) in o.iter_mut().zip(reference.cells()) {
+                *p = p_table[v as u8 as usize];
+            }
+        }
+        let summary = reference.summary();
+        return TileOutcome {
+            em: summary.into(),
+            particle_information_bits: total * summary.information_bits,
+            summarized: true,
+        };
+    }
+    // Σ_g W_g I_g is gathered with the cells read anyway: the differing chunks of
+    // each tile below, and the reference's chunks with the weight of the tiles that
+    // agree with it there. (The tiles' cached summaries would cost a pass over every
+    // tile rewritten since the last call, which, where particles disagree, is nearly
+    // every tile at every step.)
     let mut particle_information_bits = 0.0;
+
+    let (reference_chunks, _) = reference.cells().as_chunks::<LANES>();
+    let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
+    // Σ W_g over the tiles that differ from the reference in each chunk: zero for a
+    // pure chunk (weights are > 0), and the weight on the reference's values is the
+    // rest, `total − differing_weight`. Chunks equal to the reference cost nothing
+    // but the comparison.
+    let mut differing_weight = [0.0f64; CHUNKS];
+    let acc = &mut scratch.acc[..];
     for &(tile, weight) in others {
-        let (rows, _) = tile.cells.as_chunks::<ROW>();
-        // Σ over this tile's differing cells of their information (for Σ_g W_g I_g),
-        // lane by lane so the additions do not wait on one another.
+        let (rows, _) = tile.cells().as_chunks::<ROW>();
+        // Σ over this tile's differing cells of their information, lane by lane so
+        // the additions do not wait on one another.
         let mut differing_information = [0.0f64; LANES];
         for (row, (cells, reference_cells)) in rows.iter().zip(reference_rows).enumerate() {
-            let first = row * ROW_CHUNKS;
-            // Whole rows are usually equal: one test (of eight 8-byte comparisons,
+            // Whole rows are often equal: one test (of eight 8-byte comparisons,
             // without branches) skips them.
             let (chunks, _) = cells.as_chunks::<LANES>();
             let (reference_row_chunks, _) = reference_cells.as_chunks::<LANES>();
@@ -539,53 +637,57 @@ fn expected_tile(
                 .zip(reference_row_chunks)
                 .fold(true, |equal, (a, b)| equal & (a == b));
             if row_equal {
-                for w in &mut weight_on_reference[first..first + ROW_CHUNKS] {
-                    *w += weight;
-                }
                 continue;
             }
             for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_row_chunks).enumerate()
             {
-                let k = first + j;
                 if chunk == reference_chunk {
-                    weight_on_reference[k] += weight;
-                } else {
-                    pure[k] = false;
-                    let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
-                    for ((a, &v), d) in lanes.zip(&mut differing_information) {
-                        *a += weight * centred[v as u8 as usize];
-                        *d += information[v as u8 as usize];
-                    }
+                    continue;
+                }
+                let k = row * ROW_CHUNKS + j;
+                differing_weight[k] += weight;
+                let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
+                for ((a, &v), d) in lanes.zip(&mut differing_information) {
+                    *a += weight * centred[v as u8 as usize];
+                    *d += information[v as u8 as usize];
                 }
             }
         }
         particle_information_bits += weight * differing_information.iter().sum::<f64>();
     }
-    // Observed cells' entropies, lane by lane; unobserved cells are counted.
+    // Pure chunks are counted by value; the others are measured cell by cell, lane by
+    // lane, and their accumulators cleared for the next call.
+    let mut counts = [[0u32; 256]; 4];
     let mut observed_entropy = [0.0f64; LANES];
     let mut observed_information = [0.0f64; LANES];
     let mut observed = 0u64;
+    let mut unobserved = 0u64;
+    let memo = &mut scratch.memo;
     for (k, reference_chunk) in reference_chunks.iter().enumerate() {
-        let w = weight_on_reference[k];
-        if pure[k] && *reference_chunk == [0; LANES] {
-            // Unknown in every tile: p = 0.5 exactly, unobserved.
+        if differing_weight[k] == 0.0 {
+            histogram(reference_chunk, &mut counts);
             if let Some(tile) = out.as_deref_mut() {
-                tile[k * LANES..(k + 1) * LANES].fill(0.5);
+                let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
+                for (p, &r) in cells.zip(reference_chunk) {
+                    *p = (0.5 + total * centred[r as u8 as usize]) as f32;
+                }
             }
             continue;
         }
+        let w = total - differing_weight[k];
         let mut chunk_information = 0.0;
-        for (lane, &r) in reference_chunk.iter().enumerate() {
+        let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut();
+        for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
             let r = r as u8 as usize;
-            let o = k * LANES + lane;
             chunk_information += information[r];
-            let p = (0.5 + (acc[o] + w * centred[r])) as f32;
+            let p = (0.5 + (*a + w * centred[r])) as f32;
+            *a = 0.0;
             if let Some(tile) = out.as_deref_mut() {
-                tile[o] = p;
+                tile[k * LANES + lane] = p;
             }
             if (p - 0.5).abs() > OBSERVED_TOLERANCE {
                 // The table holds exactly binary_entropy_bits(p_table[r]).
-                let h = if pure[k] && p == p_table[r] {
+                let h = if p == p_table[r] {
                     entropy[r]
                 } else {
                     memo.entropy_bits(p)
@@ -593,19 +695,43 @@ fn expected_tile(
                 observed_entropy[lane] += h;
                 observed_information[lane] += 1.0 - h;
                 observed += 1;
+            } else {
+                unobserved += 1;
             }
         }
         particle_information_bits += w * chunk_information;
     }
-    let em = CellSums {
-        entropy_bits: observed_entropy.iter().sum::<f64>() + (TILE_CELLS as u64 - observed) as f64,
-        information_bits: observed_information.iter().sum(),
-        observed_cells: observed,
-        cells: TILE_CELLS as u64,
-    };
+    let mut em = CellSums::default();
+    let mut pure_information = 0.0;
+    for (value, &c) in centred.iter().enumerate() {
+        let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
+        if n == 0 {
+            continue;
+        }
+        pure_information += n as f64 * information[value];
+        let p = (0.5 + total * c) as f32;
+        if (p - 0.5).abs() > OBSERVED_TOLERANCE {
+            let h = if p == p_table[value] {
+                entropy[value]
+            } else {
+                memo.entropy_bits(p)
+            };
+            em.entropy_bits += n as f64 * h;
+            em.information_bits += n as f64 * (1.0 - h);
+            em.observed_cells += n as u64;
+        } else {
+            em.entropy_bits += n as f64;
+        }
+    }
+    em.entropy_bits += observed_entropy.iter().sum::<f64>() + unobserved as f64;
+    em.information_bits += observed_information.iter().sum::<f64>();
+    em.observed_cells += observed;
+    em.cells = TILE_CELLS as u64;
+    particle_information_bits += total * pure_information;
     TileOutcome {
         em,
         particle_information_bits,
+        summarized: false,
     }
 }
 

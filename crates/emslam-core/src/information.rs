@@ -33,7 +33,7 @@ use rayon::prelude::*;
 use crate::OccupancyGrid;
 use crate::grid::CellRect;
 use crate::grid::cells::{LogOdds, p_occupied_table};
-use crate::grid::tiles::{TILE_CELLS, TILE_SIDE, Tile, TileIndex};
+use crate::grid::tiles::{TILE_CELLS, TILE_SIDE, Tile, TileIndex, TileSummary};
 
 /// Entropy of a Bernoulli variable with probability `p`, in bits (eq. 7 with base-2
 /// logarithms). Certain values (`p ≤ 0` or `p ≥ 1`) have zero entropy.
@@ -262,7 +262,7 @@ pub(crate) trait InformationTile: Sync {
 /// Counts how many cells take each of the 256 values. Four sub-histograms let
 /// consecutive equal values (the common case: runs of free or unknown cells) update
 /// different counters instead of waiting on one another.
-fn histogram(cells: &[LogOdds], counts: &mut [[u32; 256]; 4]) {
+pub(crate) fn histogram(cells: &[LogOdds], counts: &mut [[u32; 256]; 4]) {
     let mut chunks = cells.chunks_exact(4);
     for c in &mut chunks {
         counts[0][c[0] as u8 as usize] += 1;
@@ -275,35 +275,65 @@ fn histogram(cells: &[LogOdds], counts: &mut [[u32; 256]; 4]) {
     }
 }
 
+/// The sums over cells counted by value (`counts[k][value as u8]`, the four
+/// sub-histograms of [`histogram`]), added in value order.
+fn sums_of_counts(counts: &[[u32; 256]; 4]) -> CellSums {
+    let table = entropy_table_bits();
+    let mut sums = CellSums::default();
+    for (value, &h) in table.iter().enumerate() {
+        let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
+        if n == 0 {
+            continue;
+        }
+        sums.entropy_bits += n as f64 * h;
+        sums.cells += n as u64;
+        if value != 0 {
+            sums.information_bits += n as f64 * (1.0 - h);
+            sums.observed_cells += n as u64;
+        }
+    }
+    sums
+}
+
+/// The [`TileSummary`] of a tile's cells: what [`Tile::summary`] remembers.
+pub(crate) fn summarize_cells(cells: &[LogOdds; TILE_CELLS]) -> TileSummary {
+    let mut counts = [[0u32; 256]; 4];
+    histogram(cells, &mut counts);
+    let sums = sums_of_counts(&counts);
+    TileSummary {
+        entropy_bits: sums.entropy_bits,
+        information_bits: sums.information_bits,
+        observed_cells: sums.observed_cells as u32,
+    }
+}
+
+impl From<&TileSummary> for CellSums {
+    fn from(s: &TileSummary) -> Self {
+        CellSums {
+            entropy_bits: s.entropy_bits,
+            information_bits: s.information_bits,
+            observed_cells: s.observed_cells as u64,
+            cells: TILE_CELLS as u64,
+        }
+    }
+}
+
 impl InformationTile for Tile {
     fn sums(&self, window: &TileWindow) -> CellSums {
-        let mut counts = [[0u32; 256]; 4];
         if window.is_full() {
-            histogram(&self.cells, &mut counts);
-        } else {
-            for row in window.rows.clone() {
-                let start = row * TILE_SIDE as usize;
-                histogram(
-                    &self.cells[start + window.columns.start..start + window.columns.end],
-                    &mut counts,
-                );
-            }
+            // Remembered by the tile until its next write: a grid that shares most
+            // tiles with the one measured before costs little to measure.
+            return self.summary().into();
         }
-        let table = entropy_table_bits();
-        let mut sums = CellSums::default();
-        for (value, &h) in table.iter().enumerate() {
-            let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
-            if n == 0 {
-                continue;
-            }
-            sums.entropy_bits += n as f64 * h;
-            sums.cells += n as u64;
-            if value != 0 {
-                sums.information_bits += n as f64 * (1.0 - h);
-                sums.observed_cells += n as u64;
-            }
+        let mut counts = [[0u32; 256]; 4];
+        for row in window.rows.clone() {
+            let start = row * TILE_SIDE as usize;
+            histogram(
+                &self.cells()[start + window.columns.start..start + window.columns.end],
+                &mut counts,
+            );
         }
-        sums
+        sums_of_counts(&counts)
     }
 }
 
@@ -449,7 +479,7 @@ mod tests {
     #[test]
     fn histogram_matches_a_per_cell_sum() {
         let mut tile = Tile::unknown();
-        for (i, c) in tile.cells.iter_mut().enumerate() {
+        for (i, c) in tile.cells_mut().iter_mut().enumerate() {
             *c = ((i * 37) % 255) as u8 as i8;
         }
         let windows = [
@@ -468,7 +498,7 @@ mod tests {
             let mut slow = CellSums::default();
             for row in w.rows.clone() {
                 for col in w.columns.clone() {
-                    let v = tile.cells[row * 64 + col];
+                    let v = tile.cells()[row * 64 + col];
                     slow.entropy_bits += cell_entropy_bits(v);
                     slow.cells += 1;
                     if v != 0 {

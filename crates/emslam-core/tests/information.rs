@@ -174,13 +174,13 @@ fn em_of_identical_particles_is_that_map_at_the_cost_of_one_map() {
 
     assert_eq!(stats.distinct_tiles_visited, base.allocated_tiles());
     assert_eq!(stats.tile_references, 10 * base.allocated_tiles());
-    assert_eq!(
-        stats.cells_visited,
-        (base.allocated_tiles() * TILE_CELLS) as u64
-    );
+    // Every index is held through one tile by all particles: each is its own
+    // expected map, answered from the tile's remembered figures.
+    assert_eq!(stats.summarized_tiles, base.allocated_tiles());
+    assert_eq!(stats.cells_visited, 0);
     assert_eq!(em.tile_count(), base.allocated_tiles());
     for (t, tile) in base.tiles() {
-        for (o, &v) in tile.cells.iter().enumerate() {
+        for (o, &v) in tile.cells().iter().enumerate() {
             let c = t.cell(o);
             assert!((em.p(c) - p_occupied(v)).abs() < 1e-6, "{c:?}");
         }

@@ -3,3 +3,4 @@
 
 mod grid_sharing;
 mod information;
+mod tile_cache;

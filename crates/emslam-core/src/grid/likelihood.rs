@@ -90,7 +90,7 @@ impl OccupancyGrid {
             for dy in -w..=w {
                 let row = o0 + ((dy + w) << TILE_SHIFT) as usize;
                 for dx in -w..=w {
-                    consider(dx, dy, tile.cells[row + (dx + w) as usize]);
+                    consider(dx, dy, tile.cells()[row + (dx + w) as usize]);
                 }
             }
         } else {

@@ -142,8 +142,8 @@ impl OccupancyGrid {
     pub fn update_cell(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
         let (t, o) = cell.split();
         self.tiles.reserve(t, t);
-        let tile = self.tiles.get_mut(t);
-        tile.cells[o] = add_clamped(tile.cells[o], delta, clamp);
+        let cells = self.tiles.get_mut(t).cells_mut();
+        cells[o] = add_clamped(cells[o], delta, clamp);
     }
 
     /// Like [`OccupancyGrid::update_cell`] for a cell already covered by
@@ -151,15 +151,15 @@ impl OccupancyGrid {
     #[inline]
     pub(crate) fn update_reserved(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
         let (t, o) = cell.split();
-        let tile = self.tiles.get_mut(t);
-        tile.cells[o] = add_clamped(tile.cells[o], delta, clamp);
+        let cells = self.tiles.get_mut(t).cells_mut();
+        cells[o] = add_clamped(cells[o], delta, clamp);
     }
 
     /// Sets a cell's log-odds directly (for loading maps and building tests).
     pub fn set_log_odds(&mut self, cell: CellIndex, value: LogOdds) {
         let (t, o) = cell.split();
         self.tiles.reserve(t, t);
-        self.tiles.get_mut(t).cells[o] = value;
+        self.tiles.get_mut(t).cells_mut()[o] = value;
     }
 
     /// Every allocated tile with its lattice index.
@@ -181,7 +181,7 @@ impl OccupancyGrid {
     pub fn known_bounds(&self) -> Option<CellRect> {
         let mut rect: Option<CellRect> = None;
         for (t, tile) in self.tiles() {
-            for (o, &v) in tile.cells.iter().enumerate() {
+            for (o, &v) in tile.cells().iter().enumerate() {
                 if v != 0 {
                     let c = t.cell(o);
                     let r = CellRect { min: c, max: c };

@@ -5,8 +5,15 @@
 //! different particles line up cell for cell (the expected map relies on it), and a
 //! particle that copies another's grid shares every tile until it writes to it.
 //! Tiles that were never written are not allocated at all (they read as unknown).
+//!
+//! A tile also remembers its own information figures ([`TileSummary`]) once they have
+//! been asked for, until its cells are next written. The particles of a filter share
+//! most tiles, and a tile's figures do not depend on who holds it or with what weight,
+//! so the expected-map measures read a tile that every particle shares in `O(1)`
+//! instead of visiting its 4096 cells at every filter step. The cells are private so
+//! that every write goes through [`Tile::cells_mut`], which forgets the figures.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use super::cells::LogOdds;
 
@@ -63,21 +70,83 @@ impl TileIndex {
     }
 }
 
-/// A square block of `TILE_SIDE × TILE_SIDE` cells, row-major.
-#[derive(Clone, PartialEq, Eq)]
+/// The information figures of one tile's cells on their own, as
+/// [`crate::information`] defines them (the same numbers, bit for bit, as
+/// [`crate::information::grid_information`] sums for this tile).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TileSummary {
+    /// `Σ H` over the tile's cells, bits (an unknown cell weighs 1 bit).
+    pub entropy_bits: f64,
+    /// `Σ (1 − H)` over the tile's observed cells, bits.
+    pub information_bits: f64,
+    /// Cells whose log-odds is not 0.
+    pub observed_cells: u32,
+}
+
+/// A square block of `TILE_SIDE × TILE_SIDE` cells, row-major, with its
+/// [`TileSummary`] once computed.
+#[derive(Clone)]
 pub struct Tile {
-    /// The cells, row-major (`offset = row · TILE_SIDE + column`).
-    pub cells: [LogOdds; TILE_CELLS],
+    cells: [LogOdds; TILE_CELLS],
+    /// Valid for the current `cells`: emptied by every write ([`Tile::cells_mut`]).
+    /// A clone made by `Arc::make_mut` copies it, which is right until the clone's
+    /// first write, and that write empties it.
+    summary: OnceLock<TileSummary>,
 }
 
 impl Tile {
     /// A tile of unknown cells.
     pub fn unknown() -> Self {
+        Self::from_cells([0; TILE_CELLS])
+    }
+
+    /// A tile holding `cells`, row-major (`offset = row · TILE_SIDE + column`).
+    pub fn from_cells(cells: [LogOdds; TILE_CELLS]) -> Self {
         Tile {
-            cells: [0; TILE_CELLS],
+            cells,
+            summary: OnceLock::new(),
         }
     }
+
+    /// The cells, row-major (`offset = row · TILE_SIDE + column`).
+    #[inline]
+    pub fn cells(&self) -> &[LogOdds; TILE_CELLS] {
+        &self.cells
+    }
+
+    /// The cells for writing. Forgets the tile's [`TileSummary`], which is why this is
+    /// the only way to write them.
+    #[inline]
+    pub fn cells_mut(&mut self) -> &mut [LogOdds; TILE_CELLS] {
+        self.summary.take();
+        &mut self.cells
+    }
+
+    /// The tile's information figures, computed on the first call after a write
+    /// (one pass over the cells) and remembered until the next write. Safe to call
+    /// from several threads at once: one computes, the others wait for it.
+    #[inline]
+    pub fn summary(&self) -> &TileSummary {
+        self.summary
+            .get_or_init(|| crate::information::summarize_cells(&self.cells))
+    }
+
+    /// Whether the [`TileSummary`] is currently remembered (for tests of the
+    /// invalidation).
+    pub fn has_summary(&self) -> bool {
+        self.summary.get().is_some()
+    }
 }
+
+/// Tiles are equal when their cells are; whether the summary has been computed yet
+/// does not matter.
+impl PartialEq for Tile {
+    fn eq(&self, other: &Self) -> bool {
+        self.cells == other.cells
+    }
+}
+
+impl Eq for Tile {}
 
 impl std::fmt::Debug for Tile {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -118,7 +187,7 @@ impl TileStore {
     pub fn cell(&self, c: CellIndex) -> LogOdds {
         let (t, o) = c.split();
         match self.get(t) {
-            Some(tile) => tile.cells[o],
+            Some(tile) => tile.cells()[o],
             None => 0,
         }
     }
@@ -224,12 +293,12 @@ mod tests {
         let mut s = TileStore::default();
         let a = TileIndex { x: 0, y: 0 };
         s.reserve(a, a);
-        s.get_mut(a).cells[5] = 7;
+        s.get_mut(a).cells_mut()[5] = 7;
         let far = TileIndex { x: -10, y: 12 };
         s.reserve(far, far);
-        s.get_mut(far).cells[0] = -3;
-        assert_eq!(s.get(a).map(|t| t.cells[5]), Some(7));
-        assert_eq!(s.get(far).map(|t| t.cells[0]), Some(-3));
+        s.get_mut(far).cells_mut()[0] = -3;
+        assert_eq!(s.get(a).map(|t| t.cells()[5]), Some(7));
+        assert_eq!(s.get(far).map(|t| t.cells()[0]), Some(-3));
         assert_eq!(s.allocated(), 2);
         let seen: Vec<_> = s.iter().map(|(t, _)| t).collect();
         assert!(seen.contains(&a) && seen.contains(&far));
@@ -241,12 +310,12 @@ mod tests {
         let t0 = TileIndex { x: 0, y: 0 };
         let t1 = TileIndex { x: 1, y: 0 };
         a.reserve(t0, t1);
-        a.get_mut(t0).cells[0] = 1;
-        a.get_mut(t1).cells[0] = 1;
+        a.get_mut(t0).cells_mut()[0] = 1;
+        a.get_mut(t1).cells_mut()[0] = 1;
         let mut b = a.clone();
-        b.get_mut(t1).cells[0] = 9;
+        b.get_mut(t1).cells_mut()[0] = 9;
         assert!(Arc::ptr_eq(a.get(t0).unwrap(), b.get(t0).unwrap()));
         assert!(!Arc::ptr_eq(a.get(t1).unwrap(), b.get(t1).unwrap()));
-        assert_eq!(a.get(t1).unwrap().cells[0], 1);
+        assert_eq!(a.get(t1).unwrap().cells()[0], 1);
     }
 }

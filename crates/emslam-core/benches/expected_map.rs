@@ -12,7 +12,7 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use emslam_core::expected::{expected_map, expected_map_dense};
+use emslam_core::expected::{expected_map, expected_map_dense, expected_map_summary};
 use emslam_core::grid::insert::BeamModel;
 use emslam_core::grid::tiles::TILE_CELLS;
 use emslam_core::information::EntropyRegion;
@@ -239,6 +239,13 @@ fn main() {
         em.information(EntropyRegion::AllocatedTiles)
             .mean_information
     });
+    // What the filter's measures run at every step: the figures without storing the
+    // expected map. Tiles every particle shares come from their remembered summaries
+    // (computed by the calls above).
+    let summary_ms = time(31, || {
+        expected_map_summary(&refs, &weights).expect("valid particles")
+    });
+    let summary = expected_map_summary(&refs, &weights).expect("valid particles");
     let single = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
@@ -259,6 +266,12 @@ fn main() {
         rayon::current_num_threads()
     );
     println!("shared-tile, 1 thread:   {fast_1t_ms:9.2} ms");
+    println!(
+        "summary only (EMI, EMMI, Σ wᵢ I(mᵢ); no EM stored): {summary_ms:.2} ms (median of 31); \
+         {} of {} tile indices answered from a tile's summary",
+        summary.stats.summarized_tiles,
+        em.tile_count()
+    );
     println!(
         "speed-up: {:.1}× ({:.1}× on one thread)",
         dense_ms / fast_ms,

@@ -324,9 +324,13 @@ fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, E
             references.extend(grid.tiles().map(|(t, tile)| (t, i, tile)));
         }
     }
-    // (tile index, particle) is unique, so the order is total and deterministic; the
-    // pointer addresses (which vary between runs) never decide an order.
-    references.sort_unstable_by_key(|&(t, i, _)| (t, i));
+    // Row by row, then by particle: (tile index, particle) is unique, so the order is
+    // total and deterministic; the pointer addresses (which vary between runs) never
+    // decide an order. Each grid lists its tiles row by row already, so the list is
+    // one sorted run per particle, which a stable sort merges in O(n log M) rather
+    // than sorting from scratch: this is most of the cost left for a large map that
+    // the particles mostly share.
+    references.sort_by_key(|&(t, i, _)| (t.y, t.x, i));
 
     let mut jobs: Vec<TileJob<'a>> = Vec::new();
     for &(index, particle, tile) in &references {

@@ -25,6 +25,19 @@
 //! the joint entropy) without storing the expected map or reading it again; a filter
 //! can afford that at every step. [`expected_map_with_summary`] does both.
 //!
+//! **What it costs.** A lattice index that every weighted particle holds through one
+//! tile is that tile's own expected map, so its figures are the tile's remembered
+//! [`crate::grid::tiles::TileSummary`] and none of its cells is read
+//! ([`ExpectedMapStats::summarized_tiles`] counts them). Elsewhere the work is the
+//! comparison of every distinct tile with the first one and a look-up per cell of the
+//! chunks where they differ, so it follows how many tiles the particles disagree on.
+//! On real logs that is most of it: each particle rewrites every tile in its sensor's
+//! range at every update, so between resamplings the tiles near the robot are held
+//! through 10 to 20 distinct tiles each (intel: about 1 900 distinct tiles over 115
+//! indices, almost none shared by all; fr-clinic late in the log: 8 000 to 15 000
+//! distinct tiles, while the 3 000 to 5 000 indices the robot has left behind are
+//! shared by all and cost next to nothing).
+//!
 //! [`expected_map_dense`] is the textbook loop, particles × cells over the bounding
 //! rectangle of all maps, kept as the baseline of the benchmark and as a cross-check
 //! in tests (both agree to 10⁻⁶).

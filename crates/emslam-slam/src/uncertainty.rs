@@ -38,7 +38,9 @@
 //!
 //! **Cost.** One pass over the distinct tiles (`Arc` pointers) gives the EM's
 //! figures and, from the same cells, `Σᵢ wᵢ I(mᵢ)`
-//! ([`emslam_core::expected::expected_map_summary`]); over the EM's tiles `R`,
+//! ([`emslam_core::expected::expected_map_summary`]; a tile every particle shares is
+//! answered from its remembered summary without reading its cells); over the EM's
+//! tiles `R`,
 //! `Σᵢ wᵢ H(mᵢ) = |R| − Σᵢ wᵢ I(mᵢ)`, so the joint entropy's map term costs nothing
 //! more. (With a fixed rectangle, the entropy of each distinct tile inside it is
 //! computed once and weighted by the summed weights of the particles holding it.)

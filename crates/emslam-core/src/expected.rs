@@ -565,10 +565,9 @@ fn table_is_exact(total: f64) -> bool {
 ///   cell is read.
 /// * Otherwise the distinct tiles are mostly copies of one ancestor that differ in
 ///   the cells their particles rewrote since. Each tile is compared with the first
-///   one, `r`, a chunk of cells at a time (a cheap comparison of a few bytes): a
-///   chunk equal to `r`'s costs nothing more, its weight being part of the weight
-///   on `r` (the total less the weight of the tiles that differ there); only
-///   differing chunks are looked up tile by tile. Tiles are read one after the
+///   one, `r`, a chunk of cells at a time (a cheap comparison of a few bytes): where
+///   a chunk equals `r`'s, its weight is only added to that chunk's weight on `r`;
+///   only differing chunks are looked up tile by tile. Tiles are read one after the
 ///   other, front to back, which is what the hardware prefetches best.
 /// * A chunk where no tile differs from `r` ("pure") holds cells whose expected
 ///   value depends on `r`'s value alone, so such cells are only counted by value and
@@ -594,7 +593,7 @@ fn expected_tile(
     let information = &*INFORMATION_BITS;
     let entropy = entropy_table_bits();
     let p_table = p_occupied_table();
-    let Some((&(reference, _), others)) = groups.split_first() else {
+    let Some((&(reference, reference_weight), others)) = groups.split_first() else {
         if let Some(o) = out {
             o.fill(0.5);
         }
@@ -633,11 +632,10 @@ fn expected_tile(
 
     let (reference_chunks, _) = reference.cells().as_chunks::<LANES>();
     let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
-    // Σ W_g over the tiles that differ from the reference in each chunk: zero for a
-    // pure chunk (weights are > 0), and the weight on the reference's values is the
-    // rest, `total − differing_weight`. Chunks equal to the reference cost nothing
-    // but the comparison.
-    let mut differing_weight = [0.0f64; CHUNKS];
+    // The weight of the tiles equal to the reference in each chunk (summed in group
+    // order, so a pure chunk's is bitwise `total`), and whether any tile differs there.
+    let mut weight_on_reference = [reference_weight; CHUNKS];
+    let mut pure = [true; CHUNKS];
     let acc = &mut scratch.acc[..];
     for &(tile, weight) in others {
         let (rows, _) = tile.cells().as_chunks::<ROW>();
@@ -653,16 +651,21 @@ fn expected_tile(
                 .iter()
                 .zip(reference_row_chunks)
                 .fold(true, |equal, (a, b)| equal & (a == b));
+            let first = row * ROW_CHUNKS;
             if row_equal {
+                for w in &mut weight_on_reference[first..first + ROW_CHUNKS] {
+                    *w += weight;
+                }
                 continue;
             }
             for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_row_chunks).enumerate()
             {
+                let k = first + j;
                 if chunk == reference_chunk {
+                    weight_on_reference[k] += weight;
                     continue;
                 }
-                let k = row * ROW_CHUNKS + j;
-                differing_weight[k] += weight;
+                pure[k] = false;
                 let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
                 for ((a, &v), d) in lanes.zip(&mut differing_information) {
                     *a += weight * centred[v as u8 as usize];
@@ -681,7 +684,7 @@ fn expected_tile(
     let mut unobserved = 0u64;
     let memo = &mut scratch.memo;
     for (k, reference_chunk) in reference_chunks.iter().enumerate() {
-        if differing_weight[k] == 0.0 {
+        if pure[k] {
             histogram(reference_chunk, &mut counts);
             if let Some(tile) = out.as_deref_mut() {
                 let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
@@ -691,7 +694,7 @@ fn expected_tile(
             }
             continue;
         }
-        let w = total - differing_weight[k];
+        let w = weight_on_reference[k];
         let mut chunk_information = 0.0;
         let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut();
         for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {

@@ -4,6 +4,8 @@
 mod bench;
 mod demo;
 mod eval;
+mod explore;
+mod explore_picture;
 mod figure;
 mod info;
 mod map;
@@ -44,6 +46,9 @@ enum Command {
     /// Entropy, information, mean information and observed area of a map file
     /// (map_server YAML + PGM, or PNG with a sidecar YAML).
     Info(info::InfoArgs),
+    /// Explore a simulated world: targets chosen by predicted EMI gain, joint
+    /// entropy or nearest frontier, with active loop closing.
+    Explore(explore::ExploreArgs),
     /// The paper's experiments as PNG plots and CSV tables (consistency, limit,
     /// resolution, alignment).
     Figure(figure::FigureArgs),
@@ -67,6 +72,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
         Command::Info(args) => info::run(args),
+        Command::Explore(args) => explore::run(args),
         Command::Figure(args) => figure::run(args),
     }
 }

@@ -61,7 +61,11 @@ pub struct StepReport {
 }
 
 /// The filter.
-#[derive(Debug)]
+///
+/// A clone is cheap: particles share their map tiles (`Arc`, copy-on-write) and
+/// trajectory nodes with the original, so predicting "what if" futures on a copy
+/// (active exploration) copies only the tiles the copy then writes.
+#[derive(Clone, Debug)]
 pub struct Rbpf {
     config: RbpfConfig,
     noise: OdometryNoise,
@@ -103,6 +107,21 @@ impl Rbpf {
     /// The configuration in use.
     pub fn config(&self) -> &RbpfConfig {
         &self.config
+    }
+
+    /// Changes the N_eff/M below which later updates resample (0 never resamples).
+    /// A copy that predicts a future keeps its weighted particle set instead: a
+    /// resampling only adds Monte-Carlo noise to the set it represents, and that
+    /// noise would look like information to a measure of the set.
+    pub fn set_resampling_threshold(&mut self, threshold: f64) {
+        self.config.resampling.threshold = threshold;
+    }
+
+    /// Changes the seed of the draws of later updates (the updates so far are
+    /// untouched). A copy of the filter that predicts a future gets its own
+    /// random stream this way, so repeated predictions differ.
+    pub fn reseed(&mut self, seed: u64) {
+        self.config.seed = seed;
     }
 
     /// The particles (empty before the first scan).

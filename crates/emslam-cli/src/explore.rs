@@ -1,0 +1,423 @@
+//! `emslam explore`: active exploration of a simulated world (Blanco et al. 2008,
+//! section 6.2), driven by the EMI, by the joint entropy, or by the nearest
+//! frontier, with the final maps, the trajectory, a decision log and a picture per
+//! decision, scored against the world like `emslam demo`.
+//!
+//! The algorithms are in `emslam-explore`; this module parses flags into its
+//! configuration, writes the files and scores the result ([`score`], shared with
+//! `emslam figure exploration`).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+
+use emslam_core::Pose2;
+use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
+use emslam_explore::{Decision, Exploration, ExploreConfig, Policy, Setup, explore};
+use emslam_io::mapimage;
+use emslam_io::trajectory::{Stamped, write_trajectory};
+use emslam_sim::{Scenario, World};
+use emslam_slam::RbpfConfig;
+use emslam_slam::uncertainty::{UncertaintyConfig, measure_with_map};
+
+use crate::eval::{DEFAULT_TOLERANCE_CELLS, ate, score_with};
+use crate::mapscore::MapScore;
+use crate::simulate::{load_scenario, world_and_start};
+use crate::util::{ensure_dir, write_json};
+
+/// The policies, as flags.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PolicyArg {
+    /// Predicted EMI gain − α · length.
+    Emi,
+    /// Predicted joint-entropy decrease − α · length.
+    Joint,
+    /// The nearest frontier.
+    Frontier,
+}
+
+impl From<PolicyArg> for Policy {
+    fn from(p: PolicyArg) -> Policy {
+        match p {
+            PolicyArg::Emi => Policy::Emi,
+            PolicyArg::Joint => Policy::Joint,
+            PolicyArg::Frontier => Policy::Frontier,
+        }
+    }
+}
+
+/// Arguments of `emslam explore`.
+#[derive(Args, Debug)]
+#[command(after_help = "\
+Writes into DIR: map.pgm + map.yaml + map.png (the most likely map, estimated path red,
+true path green), expected_map.png, trajectory.txt (estimate per scan), truth.txt,
+decisions.csv (every candidate of every decision: kind, target, path length, EMI gain,
+joint-entropy gain, both utilities, chosen), paths.csv (how each chosen path ended),
+coverage.csv (observed area against distance), decisions/decision_NNN.png (Fig. 9:
+the map with numbered targets, both utilities, predicted expected maps of the best
+targets) and summary.json (distance, map error, trajectory error, loop closures).")]
+pub struct ExploreArgs {
+    /// A built-in world (its scenario gives the start, laser, odometry and robot)
+    /// or a scenario TOML file.
+    #[arg(long, default_value = "branches")]
+    pub world: String,
+    /// Who chooses the next target.
+    #[arg(long, value_enum, default_value = "emi")]
+    pub policy: PolicyArg,
+    /// Seed of the simulation, the filter and the predictions.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Particles of the filter.
+    #[arg(long, default_value_t = 30)]
+    pub particles: usize,
+    /// Cell size of the particles' maps, metres.
+    #[arg(long, default_value_t = 0.1)]
+    pub resolution: f64,
+    /// Stop after this distance, metres (default: the configuration's, 500 m).
+    #[arg(long)]
+    pub max_distance: Option<f64>,
+    /// Stop after this many decisions (default: the configuration's, 80).
+    #[arg(long)]
+    pub max_decisions: Option<usize>,
+    /// Predictions per candidate, averaged.
+    #[arg(long)]
+    pub repetitions: Option<usize>,
+    /// α, bits per metre of path.
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Exploration configuration TOML ([planner] [targets] [prediction] [utility]
+    /// [budget] [loop_closing]); flags override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// No picture per decision (faster).
+    #[arg(long)]
+    pub no_pictures: bool,
+    /// Nothing on the terminal but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// One exploration with its scores.
+pub struct Scored {
+    /// The run.
+    pub exploration: Exploration,
+    /// The most likely map against the world.
+    pub map: MapScore,
+    /// Its trajectory against the truth (best rigid alignment).
+    pub ate: AbsoluteTrajectoryErrors,
+    /// Ground-truth returns to places left ≥ 30 m of travel earlier.
+    pub true_revisits: usize,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+}
+
+/// The filter of an exploration: the defaults with `particles`, `resolution`, `seed`.
+pub fn filter_config(particles: usize, resolution: f64, seed: u64) -> anyhow::Result<RbpfConfig> {
+    let mut c = RbpfConfig {
+        particles,
+        seed,
+        ..RbpfConfig::default()
+    };
+    c.grid.resolution = resolution;
+    c.validate().context("invalid filter parameters")?;
+    Ok(c)
+}
+
+/// The estimate and the truth per scan, stamped.
+pub fn trajectories(e: &Exploration) -> (Vec<Stamped>, Vec<Stamped>) {
+    let estimate = e
+        .steps
+        .iter()
+        .zip(e.session.corrected_trajectory())
+        .map(|(s, pose)| Stamped {
+            timestamp: s.timestamp,
+            pose,
+        })
+        .collect();
+    let truth = e
+        .steps
+        .iter()
+        .map(|s| Stamped {
+            timestamp: s.timestamp,
+            pose: s.world_from_robot,
+        })
+        .collect();
+    (estimate, truth)
+}
+
+/// Runs one exploration and scores it; with `pictures`, writes a picture per
+/// decision there.
+pub fn run_scored(
+    world: &World,
+    start: Pose2,
+    scenario: &Scenario,
+    filter: RbpfConfig,
+    config: &ExploreConfig,
+    policy: Policy,
+    seed: u64,
+    pictures: Option<&Path>,
+) -> anyhow::Result<Scored> {
+    let started = Instant::now();
+    let setup = Setup {
+        world,
+        start,
+        laser: scenario.laser.clone(),
+        odometry: scenario.odometry,
+        robot: scenario.robot.clone(),
+        filter,
+        explore: config.clone(),
+        policy,
+        seed,
+        keep_maps: if pictures.is_some() { 2 } else { 0 },
+    };
+    let mut observer =
+        |d: &Decision, f: &emslam_slam::Rbpf| -> Result<(), emslam_explore::ExploreError> {
+            if let Some(dir) = pictures {
+                let path = dir.join(format!("decision_{:03}.png", d.index));
+                crate::explore_picture::write(&path, d, f)
+                    .map_err(|e| emslam_explore::ExploreError::Observer(format!("{e:#}")))?;
+            }
+            Ok(())
+        };
+    let exploration = explore(&setup, &mut observer)?;
+    score(world, start, exploration, started)
+}
+
+/// Scores a finished exploration against its world.
+pub fn score(
+    world: &World,
+    start: Pose2,
+    exploration: Exploration,
+    started: Instant,
+) -> anyhow::Result<Scored> {
+    let best = exploration
+        .session
+        .filter()
+        .best()
+        .context("the exploration processed no scan")?;
+    let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
+    let map = score_with(
+        &image,
+        world,
+        start,
+        Pose2::IDENTITY,
+        DEFAULT_TOLERANCE_CELLS,
+        None,
+    )?;
+    let (estimate, truth) = trajectories(&exploration);
+    let ate = ate(&estimate, &truth, Alignment::BestRigid)?;
+    let true_revisits = exploration.as_run().loop_closures(30.0, 2.0).events.len();
+    Ok(Scored {
+        exploration,
+        map,
+        ate,
+        true_revisits,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The exploration configuration: defaults (or the file), then the flags.
+fn explore_config(args: &ExploreArgs) -> anyhow::Result<ExploreConfig> {
+    let mut c = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            toml::from_str::<ExploreConfig>(&text)
+                .with_context(|| format!("in {}", path.display()))?
+        }
+        None => ExploreConfig::default(),
+    };
+    if let Some(d) = args.max_distance {
+        c.budget.max_distance_m = d;
+    }
+    if let Some(n) = args.max_decisions {
+        c.budget.max_decisions = n;
+    }
+    if let Some(r) = args.repetitions {
+        c.prediction.repetitions = r;
+    }
+    if let Some(a) = args.alpha {
+        c.utility.alpha_bits_per_m = a;
+    }
+    c.validate().context("invalid command-line parameters")?;
+    Ok(c)
+}
+
+fn csv_num(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        String::new()
+    }
+}
+
+/// Writes every output of `emslam explore` into `out`.
+fn write_outputs(out: &Path, args: &ExploreArgs, s: &Scored) -> anyhow::Result<()> {
+    let e = &s.exploration;
+    let filter = e.session.filter();
+    let best = filter.best().context("no particle")?;
+    let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
+    mapimage::write_pgm_yaml(out, "map", &image)
+        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
+    let (estimate, truth) = trajectories(e);
+    let mut rgb = mapimage::rgb_from_image(&image);
+    let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
+    mapimage::draw_polyline(&mut rgb, &image, &xy(&truth), [40, 170, 40]);
+    mapimage::draw_polyline(&mut rgb, &image, &xy(&estimate), [220, 30, 30]);
+    let png = out.join("map.png");
+    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
+        .with_context(|| format!("cannot write {}", png.display()))?;
+    let (_, em) = measure_with_map(filter, &UncertaintyConfig::default())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(em_image) = mapimage::image_from_expected_map(&em, 10) {
+        let p = out.join("expected_map.png");
+        mapimage::write_png_gray(&p, em_image.width, em_image.height, &em_image.pixels)
+            .with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    for (name, v) in [("trajectory.txt", &estimate), ("truth.txt", &truth)] {
+        let p = out.join(name);
+        emslam_io::write_atomically(&p, |w| write_trajectory(w, v))
+            .with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    let write_csv = |name: &str, text: String| -> anyhow::Result<()> {
+        let p = out.join(name);
+        emslam_io::write_atomically(&p, |w| w.write_all(text.as_bytes()))
+            .with_context(|| format!("cannot write {}", p.display()))
+    };
+    let mut t = String::from(
+        "decision,distance_m,candidate,kind,target_x,target_y,path_m,emi_gain_bits,joint_gain_bits,emi_utility,joint_utility,chosen\n",
+    );
+    for (d, cov) in e.decisions.iter().zip(&e.coverage) {
+        for (i, c) in d.candidates.iter().enumerate() {
+            t.push_str(&format!(
+                "{},{:.3},{},{},{:.3},{:.3},{:.3},{},{},{},{},{}\n",
+                d.index,
+                cov.distance_m,
+                i,
+                c.candidate.kind.name(),
+                c.candidate.target[0],
+                c.candidate.target[1],
+                c.candidate.path.length_m,
+                csv_num(c.emi_gain_bits),
+                csv_num(c.joint_gain_bits),
+                csv_num(c.emi_utility),
+                csv_num(c.joint_utility),
+                u8::from(d.chosen == Some(i))
+            ));
+        }
+    }
+    write_csv("decisions.csv", t)?;
+    let mut t = String::from("decision,kind,planned_m,driven_m,outcome\n");
+    for x in &e.executed {
+        t.push_str(&format!(
+            "{},{},{:.3},{:.3},{}\n",
+            x.decision,
+            x.kind.name(),
+            x.planned_m,
+            x.driven_m,
+            serde_json::to_value(x.outcome)?.as_str().unwrap_or("?")
+        ));
+    }
+    write_csv("paths.csv", t)?;
+    let mut t = String::from("distance_m,time_s,observed_m2\n");
+    for c in &e.coverage {
+        t.push_str(&format!(
+            "{:.3},{:.3},{:.3}\n",
+            c.distance_m, c.time_s, c.observed_m2
+        ));
+    }
+    write_csv("coverage.csv", t)?;
+    write_json(&out.join("summary.json"), &summary_json(args, s))
+}
+
+/// The summary of one scored exploration as JSON.
+pub fn summary_json(args: &ExploreArgs, s: &Scored) -> serde_json::Value {
+    let e = &s.exploration;
+    serde_json::json!({
+        "world": args.world,
+        "policy": Policy::from(args.policy).name(),
+        "seed": args.seed,
+        "particles": args.particles,
+        "resolution_m": args.resolution,
+        "termination": e.termination,
+        "distance_m": e.distance_m(),
+        "time_s": e.steps.last().map_or(0.0, |st| st.timestamp),
+        "scans": e.steps.len(),
+        "decisions": e.decisions.len(),
+        "loop_closing_paths": e.loop_closing_paths(),
+        "emmi_loop_closures": e.loop_closures_detected(),
+        "true_revisits": s.true_revisits,
+        "bumps": e.bumps.iter().map(|(p, c)| serde_json::json!({"x": p.x, "y": p.y, "clearance_m": c})).collect::<Vec<_>>(),
+        "observed_m2": e.coverage.last().map_or(0.0, |c| c.observed_m2),
+        "map_error_rate": s.map.error_rate(),
+        "map_observed_cells": s.map.observed,
+        "ate_rms_m": s.ate.translation_m.rms,
+        "ate_rotation_rms_deg": s.ate.rotation_deg.rms,
+        "filter_updates": e.session.stats().updates,
+        "resamplings": e.session.stats().resamplings,
+        "threads": rayon::current_num_threads(),
+    })
+}
+
+/// Runs `emslam explore`.
+pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let config = explore_config(&args)?;
+    let filter = filter_config(args.particles, args.resolution, args.seed)?;
+    let mut scenario = load_scenario(&args.world)?;
+    scenario.seed = args.seed;
+    scenario
+        .validate()
+        .context("invalid command-line parameters")?;
+    let (world, start) = world_and_start(&scenario)?;
+    ensure_dir(&args.out)?;
+    let pictures = (!args.no_pictures).then(|| args.out.join("decisions"));
+    if let Some(p) = &pictures {
+        ensure_dir(p)?;
+    }
+    let scored = run_scored(
+        &world,
+        start,
+        &scenario,
+        filter,
+        &config,
+        args.policy.into(),
+        args.seed,
+        pictures.as_deref(),
+    )?;
+    write_outputs(&args.out, &args, &scored)?;
+    if !args.quiet {
+        let e = &scored.exploration;
+        println!(
+            "{} policy in `{}`, seed {}: {:?} after {} decisions, {:.1} m, {:.0} m² observed",
+            Policy::from(args.policy).name(),
+            scenario.name,
+            args.seed,
+            e.termination,
+            e.decisions.len(),
+            e.distance_m(),
+            e.coverage.last().map_or(0.0, |c| c.observed_m2)
+        );
+        println!(
+            "map error {:.3} %, trajectory error {:.3} m RMS, {} loop-closing paths ({} stopped by EMMI), {} true revisits",
+            100.0 * scored.map.error_rate(),
+            scored.ate.translation_m.rms,
+            e.loop_closing_paths(),
+            e.loop_closures_detected(),
+            scored.true_revisits
+        );
+        eprintln!(
+            "outputs in {} ({:.1} s)",
+            args.out.display(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -152,20 +152,17 @@ pub fn trajectories(e: &Exploration) -> (Vec<Stamped>, Vec<Stamped>) {
     (estimate, truth)
 }
 
-/// Runs one exploration and scores it; with `pictures`, writes a picture per
-/// decision there.
-pub fn run_scored(
-    world: &World,
+/// The simulator and filter set-up of one exploration of `world`.
+pub fn setup<'a>(
+    world: &'a World,
     start: Pose2,
     scenario: &Scenario,
     filter: RbpfConfig,
     config: &ExploreConfig,
     policy: Policy,
     seed: u64,
-    pictures: Option<&Path>,
-) -> anyhow::Result<Scored> {
-    let started = Instant::now();
-    let setup = Setup {
+) -> Setup<'a> {
+    Setup {
         world,
         start,
         laser: scenario.laser.clone(),
@@ -175,8 +172,15 @@ pub fn run_scored(
         explore: config.clone(),
         policy,
         seed,
-        keep_maps: if pictures.is_some() { 2 } else { 0 },
-    };
+        keep_maps: 0,
+    }
+}
+
+/// Runs one exploration and scores it; with `pictures`, writes a picture per
+/// decision there.
+pub fn run_scored(mut setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Result<Scored> {
+    let started = Instant::now();
+    setup.keep_maps = if pictures.is_some() { 2 } else { 0 };
     let mut observer =
         |d: &Decision, f: &emslam_slam::Rbpf| -> Result<(), emslam_explore::ExploreError> {
             if let Some(dir) = pictures {
@@ -187,7 +191,7 @@ pub fn run_scored(
             Ok(())
         };
     let exploration = explore(&setup, &mut observer)?;
-    score(world, start, exploration, started)
+    score(setup.world, setup.start, exploration, started)
 }
 
 /// Scores a finished exploration against its world.
@@ -383,13 +387,15 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
         ensure_dir(p)?;
     }
     let scored = run_scored(
-        &world,
-        start,
-        &scenario,
-        filter,
-        &config,
-        args.policy.into(),
-        args.seed,
+        setup(
+            &world,
+            start,
+            &scenario,
+            filter,
+            &config,
+            args.policy.into(),
+            args.seed,
+        ),
         pictures.as_deref(),
     )?;
     write_outputs(&args.out, &args, &scored)?;

@@ -8,6 +8,7 @@ mod bad_input;
 mod common;
 mod demo;
 mod eval_truth;
+mod explore;
 mod figure;
 mod real_data;
 mod simulate;

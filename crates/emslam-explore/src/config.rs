@@ -150,8 +150,8 @@ impl Default for PredictionConfig {
     fn default() -> Self {
         PredictionConfig {
             scan_spacing_m: 1.0,
-            max_scans: 12,
-            beam_step: 2,
+            max_scans: 8,
+            beam_step: 4,
             unknown_free_m: 6.0,
             repetitions: 1,
         }

@@ -92,6 +92,10 @@ impl Decision {
     }
 }
 
+/// A candidate's averaged EMI gain and joint-entropy decrease (bits) and its first
+/// predicted expected map.
+type Gains = (f64, f64, Option<ExpectedMap>);
+
 /// SplitMix64 finaliser: spreads structured seeds.
 fn mix(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -205,7 +209,7 @@ pub fn decide(
     };
     let reps = config.prediction.repetitions;
     let keep = ctx.keep_maps > 0;
-    let results: Vec<Result<(f64, f64, Option<ExpectedMap>), ExploreError>> = candidates
+    let results: Vec<Result<Gains, ExploreError>> = candidates
         .par_iter()
         .enumerate()
         .map(|(c, cand)| {

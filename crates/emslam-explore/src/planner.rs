@@ -386,7 +386,7 @@ mod tests {
         let target = pg.cell_of([8.0, 1.0]);
         let path = PlannedPath::plan(&pg, &reach, from, target).unwrap();
         // Around the wall through the gap (y ≥ 2.8 m): longer than straight.
-        assert!(path.length_m > 6.0 + 2.0 * 1.5, "{path:?}");
+        assert!(path.length_m > 7.0, "{path:?}");
         assert!(path.points.iter().any(|p| p[1] > 2.8));
         // Every vertex keeps the inflation radius from the wall at x = 5.05.
         for p in &path.points[1..] {

@@ -8,7 +8,8 @@
 //! world_from_robot_estimated⁻¹`, then followed by the simulator's pure-pursuit
 //! controller, so along one path the robot drifts exactly as its odometry-free
 //! controller would. The simulator has no physics: a bumper stops the robot when
-//! its footprint would touch a wall (`robot.radius_m`), and it decides again.
+//! its footprint would touch a wall (`robot.radius_m`); it backs up until it is
+//! clear and decides again.
 //!
 //! **Active loop closing.** On a loop-closing path the EMMI detector
 //! ([`emslam_slam::detect::ExtremumDetector`], fed after every filter update of the
@@ -252,6 +253,30 @@ impl Rig<'_> {
         }
     }
 
+    /// The bumper's recovery: backs straight up, a scan period at a time, while
+    /// that moves the footprint away from the wall, until it is 10 cm clear (at
+    /// most six periods).
+    fn back_off(&mut self) {
+        let robot = &self.setup.robot;
+        let period = 1.0 / robot.scan_hz;
+        let step = (0.5 * robot.max_speed_mps * period).min(0.1);
+        let clearance = |p: Pose2| self.setup.world.distance_to_nearest([p.x, p.y]);
+        for _ in 0..6 {
+            let next = self.true_pose * Pose2::new(-step, 0.0, 0.0);
+            let (now, then) = (clearance(self.true_pose), clearance(next));
+            if then <= now {
+                break;
+            }
+            self.distance_m += step;
+            self.true_pose = next;
+            self.time_s += period;
+            self.record();
+            if then >= robot.radius_m + 0.1 {
+                break;
+            }
+        }
+    }
+
     /// Drives `points` (world frame) until the end, the bumper, the budget, or —
     /// with a detector — the detector firing after a filter update.
     fn drive(
@@ -436,6 +461,9 @@ pub fn explore(
         // Generous: turning in place, slowing at corners.
         let allowed = 3.0 * path_len / setup.robot.max_speed_mps + 30.0;
         let (outcome, driven) = rig.drive(&points, detector.as_mut(), allowed)?;
+        if outcome == PathOutcome::Bumped {
+            rig.back_off();
+        }
         if cand.kind == TargetKind::Frontier
             && matches!(outcome, PathOutcome::Reached | PathOutcome::Bumped)
         {

@@ -1,21 +1,22 @@
+//! The third decision of the paper's Fig. 9: after one lap of a loop with high pose
+//! uncertainty, the EMI ranks a loop-closing target first, while the joint entropy
+//! ranks a target in unknown space first.
+//!
+//! The situation: the `branches` loop driven once, counter-clockwise from the south
+//! corridor, for 125 s of simulated time (the robot is back in the south corridor,
+//! 4 m short of its start, and sees the start area), by a robot with a 10 m laser
+//! and odometry six times noisier than the built-in scenario's, mapped with 30
+//! particles at 0.1 m; then one decision with two predictions per candidate.
+
 use emslam_explore::config::{ExploreConfig, Policy};
 use emslam_explore::decide::{Decision, DecisionContext, decide};
 use emslam_explore::targets::TargetKind;
 use emslam_sim::{Scenario, simulate};
 use emslam_slam::{MappingSession, RbpfConfig};
 
-fn filter_config(particles: usize, seed: u64) -> RbpfConfig {
-    let mut c = RbpfConfig {
-        particles,
-        seed,
-        ..RbpfConfig::default()
-    };
-    c.grid.resolution = 0.1;
-    c
-}
-
-/// Drives the `branches` loop for `duration_s` and decides once.
-fn decision_after(duration_s: f64, seed: u64, odometry_scale: f64) -> Decision {
+/// Drives the `branches` loop for `duration_s` (laser range `range_m`, odometry
+/// noise scaled by `odometry_scale`) and decides once.
+fn decision_after(duration_s: f64, seed: u64, odometry_scale: f64, range_m: f64) -> Decision {
     let mut sc = Scenario::builtin("branches").unwrap();
     sc.duration_s = duration_s;
     sc.seed = seed;
@@ -23,25 +24,22 @@ fn decision_after(duration_s: f64, seed: u64, odometry_scale: f64) -> Decision {
     sc.odometry.srt *= odometry_scale;
     sc.odometry.str *= odometry_scale;
     sc.odometry.stt *= odometry_scale;
-    if let Some(r) = std::env::var("FIG9_RANGE")
-        .ok()
-        .and_then(|v| v.parse::<f64>().ok())
-    {
-        sc.laser.max_range = r;
-        sc.laser.no_return_value = r;
-    }
+    sc.laser.max_range = range_m;
+    sc.laser.no_return_value = range_m;
     let run = simulate(&sc).unwrap();
-    let mut session = MappingSession::new(filter_config(30, seed)).unwrap();
+    let mut filter = RbpfConfig {
+        particles: 30,
+        seed,
+        ..RbpfConfig::default()
+    };
+    filter.grid.resolution = 0.1;
+    let mut session = MappingSession::new(filter).unwrap();
     for s in &run.steps {
         session.process(s.odom_from_robot, s.robot_from_laser, &s.scan);
     }
     let last = run.steps.last().unwrap();
-    println!("true pose at the end {:?}", last.world_from_robot);
     let mut config = ExploreConfig::default();
-    if let Some(r) = std::env::var("FIG9_REPS").ok().and_then(|v| v.parse().ok()) {
-        config.prediction.repetitions = r;
-    }
-    let t0 = std::time::Instant::now();
+    config.prediction.repetitions = 2;
     let ctx = DecisionContext {
         config: &config,
         laser: &sc.laser,
@@ -58,19 +56,15 @@ fn decision_after(duration_s: f64, seed: u64, odometry_scale: f64) -> Decision {
         &ctx,
     )
     .unwrap();
-    println!(
-        "decision: {:.2} s, {} candidates",
-        t0.elapsed().as_secs_f64(),
-        d.candidates.len()
-    );
+    // The whole table, for whoever has to look at a failure.
     let b = d.before.unwrap();
     println!(
-        "before: EMI {:.0} bits, EMMI {:.4}, joint {:.0} nats, area {:.3} m², n_eff {:.1}",
-        b.emi_bits, b.emmi, b.joint_entropy_nats, b.particle_area_m2, b.n_eff
+        "true pose {:?}; before: EMI {:.0} bits, EMMI {:.4}, particle area {:.3} m², N_eff {:.1}",
+        last.world_from_robot, b.emi_bits, b.emmi, b.particle_area_m2, b.n_eff
     );
     for (i, e) in d.candidates.iter().enumerate() {
         println!(
-            "#{i:2} {:8} ({:6.1},{:6.1}) len {:5.1}  emi {:8.1} joint {:8.1}  u_emi {:8.1} u_joint {:8.1}",
+            "#{i:2} {:8} ({:6.1}, {:6.1}) {:5.1} m  EMI gain {:7.1}  joint gain {:7.1}  utilities {:7.1} {:7.1}",
             e.candidate.kind.name(),
             e.candidate.target[0],
             e.candidate.target[1],
@@ -86,19 +80,29 @@ fn decision_after(duration_s: f64, seed: u64, odometry_scale: f64) -> Decision {
 
 #[test]
 fn after_one_lap_emi_closes_the_loop_and_the_joint_entropy_explores() {
-    let env = |k: &str, d: f64| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(d)
+    let d = decision_after(125.0, 1, 6.0, 10.0);
+    let before = d.before.unwrap();
+    // High pose uncertainty: a cloud of decimetres, a visibly blurred EM.
+    assert!(before.particle_area_m2 > 0.1, "{before:?}");
+    assert!(before.emmi < 0.75, "{before:?}");
+    let kinds = |k| {
+        d.candidates
+            .iter()
+            .filter(|c| c.candidate.kind == k)
+            .count()
     };
-    let d = decision_after(
-        env("FIG9_T", 115.0),
-        env("FIG9_SEED", 1.0) as u64,
-        env("FIG9_SCALE", 1.0),
+    assert!(kinds(TargetKind::LoopClosing) >= 3 && kinds(TargetKind::Frontier) >= 8);
+
+    let emi_first = &d.candidates[d.ranking(true)[0]];
+    let joint_first = &d.candidates[d.ranking(false)[0]];
+    assert_eq!(emi_first.candidate.kind, TargetKind::LoopClosing);
+    assert_eq!(joint_first.candidate.kind, TargetKind::Frontier);
+    // The joint entropy barely tells closing the loop from staying put: its gain
+    // for the EMI's choice is a fraction of the EMI's.
+    assert!(
+        emi_first.joint_gain_bits < 0.5 * emi_first.emi_gain_bits,
+        "{} vs {}",
+        emi_first.joint_gain_bits,
+        emi_first.emi_gain_bits
     );
-    let emi_first = &d.candidates[d.ranking(true)[0]].candidate;
-    let joint_first = &d.candidates[d.ranking(false)[0]].candidate;
-    assert_eq!(emi_first.kind, TargetKind::LoopClosing);
-    assert_eq!(joint_first.kind, TargetKind::Frontier);
 }

@@ -7,6 +7,7 @@
 
 mod alignment;
 mod consistency;
+mod exploration;
 mod limit;
 pub mod plot;
 mod resolution;
@@ -43,6 +44,8 @@ enum FigureName {
     Resolution,
     /// Fig. 6: MI of a fused map against injected pose error, per range noise σ.
     Alignment,
+    /// Section 6.2: EMI, joint-entropy and nearest-frontier exploration of `branches`.
+    Exploration,
 }
 
 impl FigureName {
@@ -52,6 +55,7 @@ impl FigureName {
             FigureName::Limit => "limit",
             FigureName::Resolution => "resolution",
             FigureName::Alignment => "alignment",
+            FigureName::Exploration => "exploration",
         }
     }
 }
@@ -69,6 +73,7 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
         FigureName::Limit => limit::run(&out)?,
         FigureName::Resolution => resolution::run(&out, args.seed)?,
         FigureName::Alignment => alignment::run(&out, args.seed)?,
+        FigureName::Exploration => exploration::run(&out, args.seed, None)?,
     };
     println!("{summary}");
     println!(

@@ -12,8 +12,9 @@
 //! clear and decides again.
 //!
 //! **Active loop closing.** On a loop-closing path the EMMI detector
-//! ([`emslam_slam::detect::ExtremumDetector`], fed after every filter update of the
-//! path) stops the robot as soon as EMMI has recovered; if the target is reached
+//! ([`emslam_slam::detect::ExtremumDetector`], fed the EMMI at the decision and then
+//! after every filter update of the path) stops the robot as soon as EMMI has
+//! recovered from its minimum since the decision; if the target is reached
 //! first, the robot goes on retracing its past trajectory from the target (the
 //! most likely particle's path after that place) for up to `follow_max_m`, still
 //! watching EMMI (Stachniss et al. 2004, with the paper's EMMI as the stop rule).
@@ -418,6 +419,7 @@ pub fn explore(
         let cand = decision.candidates[chosen].candidate.clone();
         let index = decision.index;
         let estimated = decision.world_from_robot;
+        let emmi_at_decision = decision.before.map(|m| m.emmi);
         let past = rig
             .session
             .filter()
@@ -449,10 +451,14 @@ pub fn explore(
                 points.push(world_from_map.transform_point(p));
                 last = p;
             }
-            detector = Some(
-                ExtremumDetector::new(setup.explore.loop_closing.detector)
-                    .map_err(|e| ExploreError::Config(e.to_string()))?,
-            );
+            let mut d = ExtremumDetector::new(setup.explore.loop_closing.detector)
+                .map_err(|e| ExploreError::Config(e.to_string()))?;
+            // The EMMI when the robot decided to close the loop is the first
+            // reference: the recovery is measured from there.
+            if let Some(emmi) = emmi_at_decision {
+                d.push(emmi);
+            }
+            detector = Some(d);
         }
         let path_len: f64 = points
             .windows(2)

@@ -291,3 +291,87 @@ impl Rbpf {
         self.update_odometry.push(odom_from_robot);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A robot in a 6 m square room, 360 beams.
+    fn box_scan() -> LaserScan {
+        let n = 360;
+        let ranges = (0..n)
+            .map(|i| {
+                let b = -std::f64::consts::PI + i as f64 * std::f64::consts::TAU / n as f64;
+                let (c, s) = (b.cos().abs(), b.sin().abs());
+                (3.0 / c.max(s)) as f32
+            })
+            .collect();
+        LaserScan {
+            angle_start: -std::f64::consts::PI,
+            angle_step: std::f64::consts::TAU / n as f64,
+            ranges,
+            no_return_range: 80.0,
+        }
+    }
+
+    fn started() -> Rbpf {
+        let mut f = Rbpf::new(RbpfConfig {
+            particles: 6,
+            ..RbpfConfig::default()
+        })
+        .unwrap();
+        f.process(Pose2::IDENTITY, Pose2::IDENTITY, &box_scan());
+        f
+    }
+
+    #[test]
+    fn a_clone_shares_tiles_and_evolves_on_its_own() {
+        let original = started();
+        let mut copy = original.clone();
+        let tile = |f: &Rbpf| {
+            let (_, t) = f.particles()[0].grid.tiles().next().unwrap();
+            Arc::as_ptr(t)
+        };
+        assert_eq!(tile(&original), tile(&copy));
+        copy.process(Pose2::new(0.5, 0.0, 0.0), Pose2::IDENTITY, &box_scan());
+        assert_eq!(copy.updates(), 2);
+        assert_eq!(original.updates(), 1);
+        assert_eq!(original.particles()[0].world_from_robot, Pose2::IDENTITY);
+        assert_ne!(copy.particles()[0].world_from_robot, Pose2::IDENTITY);
+    }
+
+    #[test]
+    fn reseeding_changes_the_draws_of_later_updates_only() {
+        let step = |seed: Option<u64>| {
+            let mut f = started();
+            if let Some(s) = seed {
+                f.reseed(s);
+            }
+            f.process(Pose2::new(0.5, 0.0, 0.0), Pose2::IDENTITY, &box_scan());
+            f.particles()
+                .iter()
+                .map(|p| p.world_from_robot)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(step(None), step(Some(1)));
+        assert_ne!(step(None), step(Some(2)));
+    }
+
+    #[test]
+    fn a_zero_threshold_never_resamples() {
+        // Odometry says the robot drives 8 m; the scan says it stands still: the
+        // particles disagree, and the default threshold resamples.
+        let resamplings = |threshold: Option<f64>| {
+            let mut f = started();
+            if let Some(t) = threshold {
+                f.set_resampling_threshold(t);
+            }
+            for i in 1..20 {
+                f.process(Pose2::new(0.4 * i as f64, 0.0, 0.0), Pose2::IDENTITY, &box_scan());
+            }
+            f.resamplings()
+        };
+        assert!(resamplings(None) > 0);
+        assert_eq!(resamplings(Some(0.0)), 0);
+    }
+}

@@ -43,9 +43,9 @@ pub struct Evaluated {
     pub emi_gain_bits: f64,
     /// Predicted decrease of the joint entropy, bits (NaN when not predicted).
     pub joint_gain_bits: f64,
-    /// EMI gain − α · length, bits.
+    /// EMI gain − α · length, bits (NaN when not predicted).
     pub emi_utility: f64,
-    /// Joint gain − α · length, bits.
+    /// Joint gain − α · length, bits (NaN when not predicted).
     pub joint_utility: f64,
     /// The expected map predicted after the path (first repetition), kept for the
     /// best candidates of each utility when pictures are asked for.
@@ -73,14 +73,19 @@ pub struct Decision {
 }
 
 impl Decision {
-    /// Indices of candidates by decreasing utility (`emi` or joint), ties by index.
+    /// Indices of candidates by decreasing utility (`emi` or joint), ties by index;
+    /// unpredicted candidates (NaN utilities) last.
     pub fn ranking(&self, emi: bool) -> Vec<usize> {
         let u = |i: usize| {
             let e = &self.candidates[i];
             if emi { e.emi_utility } else { e.joint_utility }
         };
         let mut idx: Vec<usize> = (0..self.candidates.len()).collect();
-        idx.sort_by(|&a, &b| u(b).total_cmp(&u(a)).then(a.cmp(&b)));
+        let key = |i: usize| {
+            let v = u(i);
+            if v.is_nan() { f64::NEG_INFINITY } else { v }
+        };
+        idx.sort_by(|&a, &b| key(b).total_cmp(&key(a)).then(a.cmp(&b)));
         idx
     }
 
@@ -174,19 +179,27 @@ pub fn decide(
     }
     let alpha = config.utility.alpha_bits_per_m;
     if ctx.policy == Policy::Frontier {
+        // The nearest frontier (ties: the larger cluster, listed first); nothing
+        // is predicted, so there are no gains or utilities.
+        let nearest = (0..candidates.len()).min_by(|&a, &b| {
+            candidates[a]
+                .path
+                .length_m
+                .total_cmp(&candidates[b].path.length_m)
+                .then(a.cmp(&b))
+        });
         decision.candidates = candidates
             .into_iter()
             .map(|c| Evaluated {
-                emi_utility: -alpha * c.path.length_m,
-                joint_utility: -alpha * c.path.length_m,
                 candidate: c,
                 emi_gain_bits: f64::NAN,
                 joint_gain_bits: f64::NAN,
+                emi_utility: f64::NAN,
+                joint_utility: f64::NAN,
                 predicted_em: None,
             })
             .collect();
-        // The nearest frontier: the highest −α·length.
-        decision.chosen = decision.ranking(true).first().copied();
+        decision.chosen = nearest;
         return Ok(decision);
     }
     candidates.extend(loop_targets(

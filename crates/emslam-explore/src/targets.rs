@@ -243,3 +243,93 @@ pub fn loop_targets(
     }
     kept
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PlannerConfig;
+    use emslam_core::OccupancyGrid;
+    use emslam_core::grid::cells::log_odds_from_probability;
+    use emslam_core::grid::tiles::CellIndex;
+
+    /// A 10 m × 4 m room at 0.1 m, walled except for a 2 m opening in the east
+    /// wall, beyond which nothing is known; plus a 0.2 m gap in the north wall
+    /// (too small to be a frontier).
+    fn room() -> OccupancyGrid {
+        let mut g = OccupancyGrid::new(0.1);
+        let free = log_odds_from_probability(0.1);
+        let occ = log_odds_from_probability(0.95);
+        for x in -1..=100 {
+            for y in -1..=40 {
+                let opening = x == 100 && (10..30).contains(&y);
+                let gap = y == 40 && (50..52).contains(&x);
+                let wall = x == -1 || x == 100 || y == -1 || y == 40;
+                if gap || opening {
+                    continue;
+                }
+                g.set_log_odds(CellIndex { x, y }, if wall { occ } else { free });
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn the_opening_is_the_one_frontier_and_its_target_is_reachable() {
+        let g = room();
+        let pc = PlannerConfig::default();
+        let grid = PlanningGrid::new(&g, &pc).unwrap();
+        let from = [1.0, 2.0];
+        let reach = grid.search(from, 1.0).unwrap();
+        let cfg = TargetConfig::default();
+        let standoff = pc.robot_radius_m + pc.clearance_m;
+        let found = frontier_targets(&grid, &reach, from, &cfg, standoff, &[]);
+        assert_eq!(found.len(), 1, "{found:?}");
+        let t = &found[0];
+        assert_eq!(t.kind, TargetKind::Frontier);
+        assert!(
+            t.target[0] > 9.0 && (1.0..3.0).contains(&t.target[1]),
+            "{t:?}"
+        );
+        assert!((t.path.length_m - (t.target[0] - 1.0)).abs() < 0.5, "{t:?}");
+        // Once reached, it is not proposed again.
+        let again = frontier_targets(&grid, &reach, from, &cfg, standoff, &[t.target]);
+        assert!(again.is_empty());
+    }
+
+    #[test]
+    fn a_past_place_qualifies_when_the_map_offers_a_shortcut() {
+        let g = room();
+        let pc = PlannerConfig::default();
+        let grid = PlanningGrid::new(&g, &pc).unwrap();
+        let from = [8.0, 2.0];
+        let reach = grid.search(from, 1.0).unwrap();
+        // A path that wandered 60 m (back and forth) before coming to (8, 2).
+        let mut past = Vec::new();
+        for k in 0..=60 {
+            let s = k as f64;
+            let x = 1.0
+                + if (s as i64 / 7) % 2 == 0 {
+                    s % 7.0
+                } else {
+                    7.0 - s % 7.0
+                };
+            past.push((k, Pose2::new(x, 2.0, 0.0)));
+        }
+        past.push((61, Pose2::new(8.0, 2.0, 0.0)));
+        let cfg = TargetConfig::default();
+        let loops = loop_targets(&grid, &reach, from, &past, &cfg);
+        assert!(!loops.is_empty());
+        for l in &loops {
+            let (_, since) = l.past_place.unwrap();
+            assert!(since >= cfg.loop_min_travel_m);
+            assert!(since >= cfg.loop_min_ratio * l.path.length_m);
+        }
+        // Targets are spaced.
+        for (i, a) in loops.iter().enumerate() {
+            for b in &loops[i + 1..] {
+                let d = (a.target[0] - b.target[0]).hypot(a.target[1] - b.target[1]);
+                assert!(d >= cfg.loop_spacing_m, "{d}");
+            }
+        }
+    }
+}

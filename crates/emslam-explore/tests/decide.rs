@@ -103,8 +103,6 @@ fn paths_stay_on_traversable_cells_and_utilities_rank_the_choice() {
             assert!((len - e.candidate.path.length_m).abs() < 1e-9);
         }
         let chosen = d.chosen.unwrap();
-        let first = d.ranking(policy == Policy::Emi)[0];
-        assert_eq!(chosen, first, "{policy:?}");
         if policy == Policy::Frontier {
             // The nearest frontier, no predictions.
             let shortest = d
@@ -115,6 +113,8 @@ fn paths_stay_on_traversable_cells_and_utilities_rank_the_choice() {
             assert_eq!(d.candidates[chosen].candidate.path.length_m, shortest);
             assert!(d.candidates.iter().all(|c| c.emi_gain_bits.is_nan()));
         } else {
+            let first = d.ranking(policy == Policy::Emi)[0];
+            assert_eq!(chosen, first, "{policy:?}");
             assert!(d.candidates.iter().all(|c| c.emi_gain_bits.is_finite()));
             // Predicted maps are kept for the best of each ranking only.
             let kept = d

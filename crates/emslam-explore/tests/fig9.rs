@@ -106,4 +106,3 @@ fn after_one_lap_emi_closes_the_loop_and_the_joint_entropy_explores() {
         emi_first.emi_gain_bits
     );
 }
-

@@ -367,7 +367,11 @@ mod tests {
                 f.set_resampling_threshold(t);
             }
             for i in 1..20 {
-                f.process(Pose2::new(0.4 * i as f64, 0.0, 0.0), Pose2::IDENTITY, &box_scan());
+                f.process(
+                    Pose2::new(0.4 * i as f64, 0.0, 0.0),
+                    Pose2::IDENTITY,
+                    &box_scan(),
+                );
             }
             f.resamplings()
         };

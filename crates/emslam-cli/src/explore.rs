@@ -296,12 +296,12 @@ fn write_outputs(out: &Path, args: &ExploreArgs, s: &Scored) -> anyhow::Result<(
             .with_context(|| format!("cannot write {}", p.display()))
     };
     let mut t = String::from(
-        "decision,distance_m,candidate,kind,target_x,target_y,path_m,emi_gain_bits,joint_gain_bits,emi_utility,joint_utility,chosen\n",
+        "decision,distance_m,candidate,kind,target_x,target_y,path_m,emi_gain_bits,joint_gain_bits,emi_utility,joint_utility,chosen,n_eff_after\n",
     );
     for (d, cov) in e.decisions.iter().zip(&e.coverage) {
         for (i, c) in d.candidates.iter().enumerate() {
             t.push_str(&format!(
-                "{},{:.3},{},{},{:.3},{:.3},{:.3},{},{},{},{},{}\n",
+                "{},{:.3},{},{},{:.3},{:.3},{:.3},{},{},{},{},{},{}\n",
                 d.index,
                 cov.distance_m,
                 i,
@@ -313,20 +313,38 @@ fn write_outputs(out: &Path, args: &ExploreArgs, s: &Scored) -> anyhow::Result<(
                 csv_num(c.joint_gain_bits),
                 csv_num(c.emi_utility),
                 csv_num(c.joint_utility),
-                u8::from(d.chosen == Some(i))
+                u8::from(d.chosen == Some(i)),
+                csv_num(c.n_eff_after)
             ));
         }
     }
     write_csv("decisions.csv", t)?;
-    let mut t = String::from("decision,kind,planned_m,driven_m,outcome\n");
+    let mut t = String::from(
+        "decision,kind,planned_m,driven_m,outcome,emmi_at_decision,emmi_min,emmi_max,emmi_end\n",
+    );
     for x in &e.executed {
+        let (first, last) = (x.emmi.first(), x.emmi.last());
+        let min = x.emmi.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = x.emmi.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let opt = |v: Option<&f64>| v.map_or(String::new(), |v| format!("{v:.5}"));
+        let fin = |v: f64| {
+            if v.is_finite() {
+                format!("{v:.5}")
+            } else {
+                String::new()
+            }
+        };
         t.push_str(&format!(
-            "{},{},{:.3},{:.3},{}\n",
+            "{},{},{:.3},{:.3},{},{},{},{},{}\n",
             x.decision,
             x.kind.name(),
             x.planned_m,
             x.driven_m,
-            serde_json::to_value(x.outcome)?.as_str().unwrap_or("?")
+            serde_json::to_value(x.outcome)?.as_str().unwrap_or("?"),
+            opt(first),
+            fin(min),
+            fin(max),
+            opt(last)
         ));
     }
     write_csv("paths.csv", t)?;

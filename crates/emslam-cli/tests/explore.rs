@@ -78,7 +78,7 @@ fn a_short_exploration_writes_every_output() {
     assert!(!rows.is_empty());
     // Every candidate of the EMI policy has both gains and both utilities.
     for r in &rows {
-        assert_eq!(r.len(), 12, "{r:?}");
+        assert_eq!(r.len(), 13, "{r:?}");
         for v in &r[7..11] {
             assert!(v.parse::<f64>().is_ok(), "{r:?}");
         }

@@ -43,6 +43,10 @@ pub struct Evaluated {
     pub emi_gain_bits: f64,
     /// Predicted decrease of the joint entropy, bits (NaN when not predicted).
     pub joint_gain_bits: f64,
+    /// N_eff of the predicted particle set after the path, averaged over the
+    /// repetitions (NaN when not predicted): below the filter's when the predicted
+    /// scans tell particles apart, as revisiting known places does.
+    pub n_eff_after: f64,
     /// EMI gain − α · length, bits (NaN when not predicted).
     pub emi_utility: f64,
     /// Joint gain − α · length, bits (NaN when not predicted).
@@ -97,9 +101,9 @@ impl Decision {
     }
 }
 
-/// A candidate's averaged EMI gain and joint-entropy decrease (bits) and its first
-/// predicted expected map.
-type Gains = (f64, f64, Option<ExpectedMap>);
+/// A candidate's averaged EMI gain and joint-entropy decrease (bits), averaged
+/// predicted N_eff, and its first predicted expected map.
+type Gains = (f64, f64, f64, Option<ExpectedMap>);
 
 /// SplitMix64 finaliser: spreads structured seeds.
 fn mix(mut z: u64) -> u64 {
@@ -194,6 +198,7 @@ pub fn decide(
                 candidate: c,
                 emi_gain_bits: f64::NAN,
                 joint_gain_bits: f64::NAN,
+                n_eff_after: f64::NAN,
                 emi_utility: f64::NAN,
                 joint_utility: f64::NAN,
                 predicted_em: None,
@@ -226,7 +231,7 @@ pub fn decide(
         .par_iter()
         .enumerate()
         .map(|(c, cand)| {
-            let (mut emi, mut joint, mut em) = (0.0, 0.0, None);
+            let (mut emi, mut joint, mut n_eff, mut em) = (0.0, 0.0, 0.0, None);
             for r in 0..reps {
                 let p = predict_path(
                     filter,
@@ -243,20 +248,23 @@ pub fn decide(
                 emi += p.measures.emi_bits - before.emi_bits;
                 joint += (before.joint_entropy_nats - p.measures.joint_entropy_nats)
                     / std::f64::consts::LN_2;
+                n_eff += p.measures.n_eff;
                 if r == 0 {
                     em = p.expected_map;
                 }
             }
-            Ok((emi / reps as f64, joint / reps as f64, em))
+            let n = reps as f64;
+            Ok((emi / n, joint / n, n_eff / n, em))
         })
         .collect();
     for (cand, r) in candidates.into_iter().zip(results) {
-        let (emi, joint, em) = r?;
+        let (emi, joint, n_eff_after, em) = r?;
         let cost = alpha * cand.path.length_m;
         decision.candidates.push(Evaluated {
             candidate: cand,
             emi_gain_bits: emi,
             joint_gain_bits: joint,
+            n_eff_after,
             emi_utility: emi - cost,
             joint_utility: joint - cost,
             predicted_em: em,

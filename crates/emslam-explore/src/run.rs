@@ -113,6 +113,9 @@ pub struct Executed {
     pub driven_m: f64,
     /// How it ended.
     pub outcome: PathOutcome,
+    /// Loop closing: the EMMI at the decision, then after every filter update of
+    /// the path (what the stop rule saw). Empty for frontiers.
+    pub emmi: Vec<f64>,
 }
 
 /// Observed area of the most likely map against the distance travelled.
@@ -198,6 +201,8 @@ struct Rig<'a> {
     distance_m: f64,
     time_s: f64,
     bumps: Vec<(Pose2, f64)>,
+    /// EMMI after each filter update of the current loop-closing path.
+    emmi_trace: Vec<f64>,
 }
 
 impl Rig<'_> {
@@ -330,6 +335,7 @@ impl Rig<'_> {
             if let (true, Some(d)) = (updated, detector.as_deref_mut()) {
                 let m = measure(self.session.filter(), &measure_cfg)
                     .map_err(|e| ExploreError::Measure(e.to_string()))?;
+                self.emmi_trace.push(m.emmi);
                 if d.push(m.emmi).is_some() {
                     return Ok((PathOutcome::LoopClosed, self.distance_m - start_distance));
                 }
@@ -373,6 +379,7 @@ pub fn explore(
         distance_m: 0.0,
         time_s: 0.0,
         bumps: Vec::new(),
+        emmi_trace: Vec::new(),
     };
     rig.record();
 
@@ -466,6 +473,10 @@ pub fn explore(
             .sum();
         // Generous: turning in place, slowing at corners.
         let allowed = 3.0 * path_len / setup.robot.max_speed_mps + 30.0;
+        rig.emmi_trace.clear();
+        if detector.is_some() {
+            rig.emmi_trace.extend(emmi_at_decision);
+        }
         let (outcome, driven) = rig.drive(&points, detector.as_mut(), allowed)?;
         if outcome == PathOutcome::Bumped {
             rig.back_off();
@@ -482,6 +493,7 @@ pub fn explore(
             planned_m: cand.path.length_m,
             driven_m: driven,
             outcome,
+            emmi: std::mem::take(&mut rig.emmi_trace),
         });
     };
     coverage.push(rig.coverage());

@@ -64,7 +64,7 @@ fn decision_after(duration_s: f64, seed: u64, odometry_scale: f64, range_m: f64)
     );
     for (i, e) in d.candidates.iter().enumerate() {
         println!(
-            "#{i:2} {:8} ({:6.1}, {:6.1}) {:5.1} m  EMI gain {:7.1}  joint gain {:7.1}  utilities {:7.1} {:7.1}",
+            "#{i:2} {:8} ({:6.1}, {:6.1}) {:5.1} m  EMI gain {:7.1}  joint gain {:7.1}  utilities {:7.1} {:7.1}  N_eff after {:4.1}",
             e.candidate.kind.name(),
             e.candidate.target[0],
             e.candidate.target[1],
@@ -72,7 +72,8 @@ fn decision_after(duration_s: f64, seed: u64, odometry_scale: f64, range_m: f64)
             e.emi_gain_bits,
             e.joint_gain_bits,
             e.emi_utility,
-            e.joint_utility
+            e.joint_utility,
+            e.n_eff_after
         );
     }
     d
@@ -97,6 +98,16 @@ fn after_one_lap_emi_closes_the_loop_and_the_joint_entropy_explores() {
     let joint_first = &d.candidates[d.ranking(false)[0]];
     assert_eq!(emi_first.candidate.kind, TargetKind::LoopClosing);
     assert_eq!(joint_first.candidate.kind, TargetKind::Frontier);
+    // The predicted scans of the way back concentrate the weights: the particles
+    // whose maps of the old places disagree lose them.
+    assert!(
+        emi_first.n_eff_after < 0.25 * before.n_eff
+            && emi_first.n_eff_after < joint_first.n_eff_after,
+        "N_eff {} before, {} after the loop path, {} after the frontier path",
+        before.n_eff,
+        emi_first.n_eff_after,
+        joint_first.n_eff_after
+    );
     // The joint entropy barely tells closing the loop from staying put: its gain
     // for the EMI's choice is a fraction of the EMI's.
     assert!(

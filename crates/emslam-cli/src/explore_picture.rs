@@ -175,11 +175,24 @@ pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
         let (_, right) = root.split_horizontally(MAP_BOX.0 as u32);
         let (bars, _) = right.split_vertically(MAP_BOX.1 as u32);
         let n = d.candidates.len().max(1);
+        // Without predictions (frontier policy) the chart shows what chose: lengths.
+        let predicted = d.candidates.iter().any(|c| c.emi_utility.is_finite());
         let values: Vec<(f64, f64)> = d
             .candidates
             .iter()
-            .map(|c| (c.emi_utility, c.joint_utility))
+            .map(|c| {
+                if predicted {
+                    (c.emi_utility, c.joint_utility)
+                } else {
+                    (c.candidate.path.length_m, f64::NAN)
+                }
+            })
             .collect();
+        let caption = if predicted {
+            "utility = gain − α·length (bits): EMI blue, joint entropy orange"
+        } else {
+            "path length (m): the nearest frontier is chosen"
+        };
         let finite = values
             .iter()
             .flat_map(|&(a, b)| [a, b])
@@ -187,10 +200,7 @@ pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
         let (lo, hi) = finite.fold((0.0f64, 0.0f64), |(l, h), v| (l.min(v), h.max(v)));
         let pad = 0.05 * (hi - lo).max(1.0);
         let mut chart = ChartBuilder::on(&bars)
-            .caption(
-                "utility = gain − α·length (bits): EMI blue, joint entropy orange",
-                ("sans-serif", 15),
-            )
+            .caption(caption, ("sans-serif", 15))
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(60)

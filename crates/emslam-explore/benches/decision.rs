@@ -1,4 +1,4 @@
-//! Benchmark of one exploration decision: 30 particles, 20 candidates.
+//! Benchmark of one exploration decision: 30 particles, about 20 candidates.
 //!
 //! The situation is the Fig. 9 one: the `branches` loop driven once (125 s of
 //! simulated time, back in the south corridor near the start), mapped with 30
@@ -40,9 +40,10 @@ fn main() {
     );
     let last = run.steps.last().expect("scans");
     let mut config = ExploreConfig::default();
-    // Twenty candidates: up to 14 frontiers and 6 loop-closing targets.
+    // Room for twenty candidates: up to 14 frontiers and 8 loop-closing targets
+    // (the situation offers 19 in all; the count is printed).
     config.targets.max_frontiers = 14;
-    config.targets.max_loop_targets = 6;
+    config.targets.max_loop_targets = 8;
     let mut times = Vec::with_capacity(REPEAT);
     let mut candidates = 0;
     for k in 0..REPEAT {

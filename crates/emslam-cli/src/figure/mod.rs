@@ -9,6 +9,7 @@ mod alignment;
 mod consistency;
 mod detection;
 mod ensemble;
+mod exploration;
 mod limit;
 mod loops;
 pub mod plot;
@@ -34,9 +35,10 @@ pub struct FigureArgs {
     /// `detection` use SEED, SEED+1, … for their realizations.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Realizations of the filter (`loop`, `detection`).
-    #[arg(long, default_value_t = 20)]
-    runs: usize,
+    /// Realizations of the filter (`loop`, `detection`: 20 by default) or seeds per
+    /// policy (`exploration`: 10).
+    #[arg(long)]
+    runs: Option<usize>,
     /// Particles of the filter (`loop`, `detection`; overrides --config).
     #[arg(long)]
     particles: Option<usize>,
@@ -76,6 +78,8 @@ enum FigureName {
     /// Loop-closure detection from EMMI, N_eff and particle area over N
     /// realizations: detection rate, false alarms per 100 m, delay.
     Detection,
+    /// Section 6.2: EMI, joint-entropy and nearest-frontier exploration of `branches`.
+    Exploration,
 }
 
 impl FigureName {
@@ -87,6 +91,7 @@ impl FigureName {
             FigureName::Alignment => "alignment",
             FigureName::Loop => "loop",
             FigureName::Detection => "detection",
+            FigureName::Exploration => "exploration",
         }
     }
 }
@@ -114,6 +119,7 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
                 detection::run(&out, &ensemble, seconds)?
             }
         }
+        FigureName::Exploration => exploration::run(&out, args.seed, args.runs)?,
     };
     println!("{summary}");
     println!(
@@ -134,7 +140,7 @@ fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
         .validate()
         .context("invalid command-line parameters")?;
     let spec = ensemble::EnsembleSpec {
-        runs: args.runs,
+        runs: args.runs.unwrap_or(20),
         seed: args.seed,
         filter,
         laps: args.laps,

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use emslam_slam::detect::DetectorConfig;
+use emslam_slam::detect::{DetectorConfig, Threshold};
 
 use crate::ExploreError;
 
@@ -211,7 +211,15 @@ pub struct LoopClosingConfig {
 impl Default for LoopClosingConfig {
     fn default() -> Self {
         LoopClosingConfig {
-            detector: DetectorConfig::EMMI,
+            // A path is watched from its first update, so no warm-up; and a rise of
+            // 0.04 bits/cell, half of the mapping detector's: along a loop-closing
+            // path the map is already built and EMMI moves less than when a loop
+            // closes by surprise (measured rises of 0.005–0.031, docs/exploration.md).
+            detector: DetectorConfig {
+                threshold: Threshold::Absolute(0.04),
+                warmup: 0,
+                ..DetectorConfig::EMMI
+            },
             follow_max_m: 25.0,
         }
     }

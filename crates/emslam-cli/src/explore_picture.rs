@@ -5,37 +5,20 @@
 //! the best target of each utility.
 
 use std::path::Path;
-use std::sync::Once;
 
-use anyhow::{Context, anyhow};
+use anyhow::Context;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 use emslam_explore::{Decision, TargetKind};
 use emslam_io::mapimage::{self, MapImage};
 use emslam_slam::Rbpf;
 
-/// DejaVu Sans, shipped in `assets/` with its licence.
-const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+use crate::figure::plot::{plot_error, register_font};
 
 const WIDTH: usize = 1400;
 const HEIGHT: usize = 900;
 /// The map panel's size, pixels.
 const MAP_BOX: (usize, usize) = (800, 600);
-
-fn register_font() -> anyhow::Result<()> {
-    static ONCE: Once = Once::new();
-    let mut result = Ok(());
-    ONCE.call_once(|| {
-        result = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-            .map_err(|_| anyhow!("the shipped DejaVu Sans font does not parse"));
-    });
-    result
-}
-
-fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
-    anyhow!("plotting failed: {e}")
-}
 
 /// Copies `rgb` (`w` × `h`) scaled by nearest neighbour to fit the box at
 /// (`x0`, `y0`) of size `bw` × `bh`; returns the scale and the offset used.

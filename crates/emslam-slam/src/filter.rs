@@ -293,11 +293,11 @@ impl Rbpf {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A robot in a 6 m square room, 360 beams.
-    fn box_scan() -> LaserScan {
+    pub(crate) fn box_scan() -> LaserScan {
         let n = 360;
         let ranges = (0..n)
             .map(|i| {

@@ -98,24 +98,7 @@ impl MappingSession {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn box_scan() -> LaserScan {
-        // A robot in the middle of a 6 m square room.
-        let n = 360;
-        let ranges = (0..n)
-            .map(|i| {
-                let b = -std::f64::consts::PI + i as f64 * std::f64::consts::TAU / n as f64;
-                let (c, s) = (b.cos().abs(), b.sin().abs());
-                (3.0 / c.max(s)) as f32
-            })
-            .collect();
-        LaserScan {
-            angle_start: -std::f64::consts::PI,
-            angle_step: std::f64::consts::TAU / n as f64,
-            ranges,
-            no_return_range: 80.0,
-        }
-    }
+    use crate::filter::tests::box_scan;
 
     #[test]
     fn every_scan_gets_a_pose_and_updates_follow_travel() {

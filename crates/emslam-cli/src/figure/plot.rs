@@ -24,7 +24,8 @@ const PALETTE: [RGBColor; 7] = [
     RGBColor(0, 0, 0),
 ];
 
-fn register_font() -> anyhow::Result<()> {
+/// Registers the shipped font as `sans-serif` (once; later calls return at once).
+pub fn register_font() -> anyhow::Result<()> {
     static ONCE: Once = Once::new();
     let mut result = Ok(());
     ONCE.call_once(|| {
@@ -138,7 +139,8 @@ pub fn line_charts(
     })
 }
 
-fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
+/// A plotters error as an `anyhow` error.
+pub fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("plotting failed: {e}")
 }
 

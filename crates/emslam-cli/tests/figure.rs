@@ -363,6 +363,23 @@ fn ensembles_refuse_bad_parameters() {
         assert_eq!(out.status.code(), Some(2), "{extra:?}: {}", stderr(&out));
         assert!(!dir.path().join("loop.csv").exists());
     }
+    // Flags a figure would ignore are refused before it runs.
+    let dir = tempfile::tempdir().unwrap();
+    let out = emslam(&[
+        "figure",
+        "limit",
+        "--runs",
+        "3",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("--runs does not apply to `figure limit`"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!dir.path().join("limit.csv").exists());
 }
 
 #[test]

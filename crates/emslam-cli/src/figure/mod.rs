@@ -96,8 +96,32 @@ impl FigureName {
     }
 }
 
+/// Refuses flags the chosen figure would ignore, so that a typo in a long run is
+/// not found out after it.
+fn check_flags(args: &FigureArgs) -> anyhow::Result<()> {
+    let ensemble = matches!(args.name, FigureName::Loop | FigureName::Detection);
+    let given = [
+        ("--runs", args.runs.is_some()),
+        ("--particles", args.particles.is_some()),
+        ("--config", args.config.is_some()),
+        ("--laps", args.laps != 2),
+        ("--duration", args.duration.is_some()),
+        ("--log", args.log.is_some()),
+    ];
+    for (flag, set) in given {
+        let applies = ensemble || (flag == "--runs" && args.name == FigureName::Exploration);
+        anyhow::ensure!(
+            !set || applies,
+            "{flag} does not apply to `figure {}`",
+            args.name.stem()
+        );
+    }
+    Ok(())
+}
+
 /// Runs `emslam figure`.
 pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
+    check_flags(&args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let out = Output {

@@ -284,7 +284,7 @@ fn detection_scores_every_detector_against_the_true_closures() {
             .find(|r| r["detector"] == name && r["default"] == "1")
             .unwrap_or_else(|| panic!("no default row for {name}"))
     };
-    for name in ["emmi", "n_eff", "particle_area"] {
+    for name in ["emmi", "local_emmi", "n_eff", "particle_area"] {
         let r = default(name);
         assert_eq!(num(r, "closures"), 3.0, "one closure per realization");
         let rate = num(r, "detection_rate");
@@ -296,7 +296,7 @@ fn detection_scores_every_detector_against_the_true_closures() {
     assert!(num(default("particle_area"), "detection_rate") >= 2.0 / 3.0);
     // Every default detection is listed with its verdict, and the counts agree.
     let events = read_rows(&dir.path().join("detection_events.csv"));
-    for name in ["emmi", "n_eff", "particle_area"] {
+    for name in ["emmi", "local_emmi", "n_eff", "particle_area"] {
         let count = |verdict: &str| {
             events
                 .iter()
@@ -316,7 +316,7 @@ fn detection_scores_every_detector_against_the_true_closures() {
             .map(|r| num(r, "false_alarms"))
             .collect()
     };
-    for name in ["emmi", "n_eff", "particle_area"] {
+    for name in ["emmi", "local_emmi", "n_eff", "particle_area"] {
         let fa = swept(name);
         assert!(fa.first() >= fa.last(), "{name}: {fa:?}");
     }

@@ -36,3 +36,28 @@ fn a_clone_shares_every_tile_until_it_writes() {
         "{shared_after} of {shared_before}"
     );
 }
+
+#[test]
+fn a_crop_shares_the_tiles_inside_its_rectangle_and_nothing_else() {
+    use emslam_core::grid::tiles::TileIndex;
+    let mut a = OccupancyGrid::new(0.05);
+    a.insert_scan(
+        &Pose2::IDENTITY,
+        &ring_scan(360, 10.0),
+        &BeamModel::default(),
+    );
+    let (min, max) = (TileIndex { x: -1, y: -2 }, TileIndex { x: 1, y: 0 });
+    let crop = a.crop(min, max);
+    let inside = |t: TileIndex| (min.x..=max.x).contains(&t.x) && (min.y..=max.y).contains(&t.y);
+    let expected = a.tiles().filter(|(t, _)| inside(*t)).count();
+    assert!(expected > 0 && expected < a.allocated_tiles());
+    assert_eq!(crop.allocated_tiles(), expected);
+    for (t, tile) in crop.tiles() {
+        assert!(inside(t), "{t:?}");
+        assert!(
+            Arc::ptr_eq(tile, a.tile(t).unwrap()),
+            "a crop copies no tile"
+        );
+    }
+    assert_eq!(crop.resolution(), a.resolution());
+}

@@ -1,6 +1,7 @@
 //! Loop-closure detection, measured: the detectors of [`emslam_slam::detect`] over
-//! EMMI, N_eff and the particle area, run on every realization of the ensemble and
-//! scored against the true closures.
+//! EMMI, N_eff and the particle area — and over the EMMI near the robot
+//! ([`super::ensemble::local_emmi`], not one of the paper's measures) — run on every
+//! realization of the ensemble and scored against the true closures.
 //!
 //! A detection within [`LEAD_M`] before to [`MAX_DELAY_M`] after a true closure
 //! (in distance travelled) detects it — the first such detection, with its delay;
@@ -32,6 +33,9 @@ pub const MAX_DELAY_M: f64 = 30.0;
 pub enum Kind {
     /// Rise of EMMI.
     Emmi,
+    /// Rise of the EMMI near the robot ([`super::ensemble::local_emmi`]), with
+    /// EMMI's configuration.
+    LocalEmmi,
     /// Fall of N_eff before resampling (fraction of the particles).
     NEff,
     /// Fall of the particle area.
@@ -40,12 +44,13 @@ pub enum Kind {
 
 impl Kind {
     /// All, in table order.
-    pub const ALL: [Kind; 3] = [Kind::Emmi, Kind::NEff, Kind::ParticleArea];
+    pub const ALL: [Kind; 4] = [Kind::Emmi, Kind::LocalEmmi, Kind::NEff, Kind::ParticleArea];
 
     /// Name in the CSV.
     pub fn name(self) -> &'static str {
         match self {
             Kind::Emmi => "emmi",
+            Kind::LocalEmmi => "local_emmi",
             Kind::NEff => "n_eff",
             Kind::ParticleArea => "particle_area",
         }
@@ -54,7 +59,7 @@ impl Kind {
     /// The detector's default configuration.
     pub fn default_config(self) -> DetectorConfig {
         match self {
-            Kind::Emmi => DetectorConfig::EMMI,
+            Kind::Emmi | Kind::LocalEmmi => DetectorConfig::EMMI,
             Kind::NEff => DetectorConfig::N_EFF,
             Kind::ParticleArea => DetectorConfig::PARTICLE_AREA,
         }
@@ -64,6 +69,7 @@ impl Kind {
     pub fn value(self, s: &Sample) -> f64 {
         match self {
             Kind::Emmi => s.measures.emmi,
+            Kind::LocalEmmi => s.local_emmi,
             Kind::NEff => s.n_eff_before_resampling / s.measures.particles.max(1) as f64,
             Kind::ParticleArea => s.measures.particle_area_m2,
         }
@@ -72,8 +78,8 @@ impl Kind {
     /// The thresholds of the sweep, in the units of the default's threshold.
     pub fn sweep(self) -> Vec<Threshold> {
         match self {
-            Kind::Emmi => [
-                0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25,
+            Kind::Emmi | Kind::LocalEmmi => [
+                0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.4,
             ]
             .into_iter()
             .map(Threshold::Absolute)

@@ -65,6 +65,8 @@ pub struct EnsembleSpec {
     pub duration_s: Option<f64>,
     /// Keep four EM snapshots of the first realization.
     pub snapshots: bool,
+    /// Also measure the local EMMI ([`local_emmi`]) at every update.
+    pub local_emmi: bool,
 }
 
 /// One measured filter update.
@@ -85,6 +87,36 @@ pub struct Sample {
     pub n_eff_before_resampling: f64,
     /// Whether the update resampled.
     pub resampled: bool,
+    /// EMMI of the expected map near the robot ([`local_emmi`]); NaN unless asked for.
+    pub local_emmi: f64,
+}
+
+/// Half the side of the square of [`local_emmi`], metres.
+pub const LOCAL_M: f64 = 15.0;
+
+/// EMMI of the expected map over the tiles within [`LOCAL_M`] (a square) of the
+/// particles' weighted mean position: the mean information where a closure
+/// happens, which one closure moves as much in a large map as in a small one,
+/// unlike the EMMI of the whole map. Not one of the paper's measures; the
+/// detection figure compares it with them.
+pub fn local_emmi(filter: &emslam_slam::Rbpf) -> f64 {
+    let w = filter.weights();
+    let (mut x, mut y) = (0.0, 0.0);
+    for (p, wi) in filter.particles().iter().zip(&w) {
+        x += wi * p.world_from_robot.x;
+        y += wi * p.world_from_robot.y;
+    }
+    let g = &filter.particles()[0].grid;
+    let (min, _) = g.cell_from_world([x - LOCAL_M, y - LOCAL_M]).split();
+    let (max, _) = g.cell_from_world([x + LOCAL_M, y + LOCAL_M]).split();
+    let crops: Vec<emslam_core::OccupancyGrid> = filter
+        .particles()
+        .iter()
+        .map(|p| p.grid.crop(min, max))
+        .collect();
+    let refs: Vec<&emslam_core::OccupancyGrid> = crops.iter().collect();
+    emslam_core::expected::expected_map_summary(&refs, &w)
+        .map_or(f64::NAN, |s| s.information.mean_information)
 }
 
 /// An EM picture at one moment of the first realization.
@@ -199,6 +231,7 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
                 Some(&truth),
                 moments.as_deref(),
                 region,
+                spec.local_emmi,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -268,6 +301,7 @@ pub fn on_log(
                 None,
                 moments.as_deref(),
                 JointMapRegion::AllocatedTiles,
+                spec.local_emmi,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -332,6 +366,7 @@ fn realize(
     truth: Option<&[Stamped]>,
     moments: Option<&[(String, f64)]>,
     joint_map_region: JointMapRegion,
+    with_local: bool,
 ) -> anyhow::Result<Realization> {
     let started = Instant::now();
     let config = RbpfConfig {
@@ -381,6 +416,11 @@ fn realize(
             measures,
             n_eff_before_resampling: report.n_eff,
             resampled: report.resampled,
+            local_emmi: if with_local {
+                local_emmi(filter)
+            } else {
+                f64::NAN
+            },
         });
     }
     // Moments past the last update (the end of the run) are taken on the final set.

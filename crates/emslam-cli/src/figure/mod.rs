@@ -170,6 +170,7 @@ fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
         laps: args.laps,
         duration_s: args.duration,
         snapshots: args.name == FigureName::Loop,
+        local_emmi: args.name == FigureName::Detection,
     };
     match &args.log {
         Some(log) => ensemble::on_log(&spec, log, args.relations.as_deref()),

@@ -92,6 +92,24 @@ impl OccupancyGrid {
         }
     }
 
+    /// The part of the grid in tiles `min..=max`, sharing its tiles (no cell is
+    /// copied), so measures of a neighbourhood cost what the neighbourhood holds.
+    pub fn crop(&self, min: TileIndex, max: TileIndex) -> OccupancyGrid {
+        let mut tiles = TileStore::default();
+        for y in min.y..=max.y {
+            for x in min.x..=max.x {
+                let t = TileIndex { x, y };
+                if let Some(tile) = self.tiles.get(t) {
+                    tiles.insert_shared(t, Arc::clone(tile));
+                }
+            }
+        }
+        OccupancyGrid {
+            resolution: self.resolution,
+            tiles,
+        }
+    }
+
     /// Cell side, metres.
     #[inline]
     pub fn resolution(&self) -> f64 {

@@ -182,6 +182,13 @@ impl TileStore {
         self.slot_of(t).and_then(|s| self.slots[s].as_ref())
     }
 
+    /// Puts a tile shared with another store at `t` (no copy: the `Arc` is shared).
+    pub fn insert_shared(&mut self, t: TileIndex, tile: Arc<Tile>) {
+        self.reserve(t, t);
+        let slot = self.slot_of(t).expect("reserved");
+        self.slots[slot] = Some(tile);
+    }
+
     /// Value of one cell (0 = unknown).
     #[inline]
     pub fn cell(&self, c: CellIndex) -> LogOdds {

@@ -76,8 +76,9 @@ pub struct DetectorConfig {
     pub window: usize,
     /// Samples without a new extremum after which a fired detector re-arms (≥ 1).
     pub settle: usize,
-    /// Samples at the start that fill the window but never fire: while the map is
-    /// a few scans old every measure swings, and no loop can have closed yet.
+    /// Samples at the start that are ignored (they neither fire nor enter the
+    /// window): while the map is a few scans old every measure swings, and no loop
+    /// can have closed yet.
     pub warmup: usize,
 }
 
@@ -192,7 +193,7 @@ impl ExtremumDetector {
     pub fn push(&mut self, value: f64) -> Option<Detection> {
         let index = self.next_index;
         self.next_index += 1;
-        if !value.is_finite() {
+        if !value.is_finite() || index < self.config.warmup {
             return None;
         }
         // `further(a, b)`: a is beyond b in the direction of the move.
@@ -234,7 +235,7 @@ impl ExtremumDetector {
             Threshold::Absolute(t) => t,
             Threshold::Relative(f) => f * reference.abs(),
         };
-        if moved >= needed && moved > 0.0 && index >= self.config.warmup {
+        if moved >= needed && moved > 0.0 {
             self.fired = Some((value, 0));
             return Some(Detection {
                 index,
@@ -378,9 +379,12 @@ mod tests {
 
     #[test]
     fn nothing_fires_during_the_warmup() {
+        // The warm-up's samples do not even enter the window: the rise from 0 to 6
+        // during it is not measured against the later samples.
         let warm = DetectorConfig { warmup: 3, ..RISE };
-        assert_eq!(fired(warm, &[0.0, 2.0, 4.0, 6.0, 6.0]), vec![3]);
-        assert_eq!(fired(RISE, &[0.0, 2.0, 4.0, 6.0, 6.0]), vec![1]);
+        assert_eq!(fired(warm, &[0.0, 2.0, 4.0, 6.0, 6.0, 8.0]), vec![5]);
+        // Without it the first rise fires, and the detector stays disarmed while it goes on.
+        assert_eq!(fired(RISE, &[0.0, 2.0, 4.0, 6.0, 6.0, 8.0]), vec![1]);
     }
 
     #[test]

@@ -121,24 +121,36 @@ fn pixel_from_log_odds(value: LogOdds, occupied_thresh: f64, free_thresh: f64) -
 /// pixel centres are cell centres.
 pub fn image_from_grid(grid: &OccupancyGrid, margin_cells: usize) -> Option<MapImage> {
     let bounds = grid.known_bounds()?;
+    let mut lut = [0u8; 256];
+    for (i, slot) in lut.iter_mut().enumerate() {
+        *slot = pixel_from_log_odds(i as u8 as i8, DEFAULT_OCCUPIED_THRESH, DEFAULT_FREE_THRESH);
+    }
+    Some(raster(bounds, margin_cells, grid.resolution(), |c| {
+        lut[grid.log_odds(c) as u8 as usize]
+    }))
+}
+
+/// The image of `bounds` grown by `margin_cells`, one pixel per cell from `pixel`,
+/// top row first; `origin` is the lower-left corner of the lower-left cell.
+fn raster(
+    bounds: CellRect,
+    margin_cells: usize,
+    resolution: f64,
+    pixel: impl Fn(CellIndex) -> u8,
+) -> MapImage {
     // A margin beyond the grid lattice's reach would overflow the cell indices.
     let margin = margin_cells.min(1 << 20) as i32;
     let (x0, y0) = (bounds.min.x - margin, bounds.min.y - margin);
     let (x1, y1) = (bounds.max.x + margin, bounds.max.y + margin);
     let width = (x1 - x0 + 1) as usize;
     let height = (y1 - y0 + 1) as usize;
-    let mut lut = [0u8; 256];
-    for (i, slot) in lut.iter_mut().enumerate() {
-        *slot = pixel_from_log_odds(i as u8 as i8, DEFAULT_OCCUPIED_THRESH, DEFAULT_FREE_THRESH);
-    }
     let mut pixels = Vec::with_capacity(width * height);
     for y in (y0..=y1).rev() {
         for x in x0..=x1 {
-            pixels.push(lut[grid.log_odds(CellIndex { x, y }) as u8 as usize]);
+            pixels.push(pixel(CellIndex { x, y }));
         }
     }
-    let resolution = grid.resolution();
-    Some(MapImage {
+    MapImage {
         width,
         height,
         pixels,
@@ -147,7 +159,7 @@ pub fn image_from_grid(grid: &OccupancyGrid, margin_cells: usize) -> Option<MapI
         negate: false,
         occupied_thresh: DEFAULT_OCCUPIED_THRESH,
         free_thresh: DEFAULT_FREE_THRESH,
-    })
+    }
 }
 
 /// The grey level of an expected-map cell: `round(255 · (1 − p))`, 205 exactly for an
@@ -176,28 +188,9 @@ pub fn image_from_expected_map(em: &ExpectedMap, margin_cells: usize) -> Option<
         .filter(|&(_, p)| observed(p))
         .map(|(c, _)| CellRect { min: c, max: c })
         .reduce(|a, b| a.union(&b))?;
-    let margin = margin_cells.min(1 << 20) as i32;
-    let (x0, y0) = (bounds.min.x - margin, bounds.min.y - margin);
-    let (x1, y1) = (bounds.max.x + margin, bounds.max.y + margin);
-    let width = (x1 - x0 + 1) as usize;
-    let height = (y1 - y0 + 1) as usize;
-    let mut pixels = Vec::with_capacity(width * height);
-    for y in (y0..=y1).rev() {
-        for x in x0..=x1 {
-            pixels.push(pixel_from_probability(em.p(CellIndex { x, y })));
-        }
-    }
-    let resolution = em.resolution();
-    Some(MapImage {
-        width,
-        height,
-        pixels,
-        resolution,
-        origin: [f64::from(x0) * resolution, f64::from(y0) * resolution, 0.0],
-        negate: false,
-        occupied_thresh: DEFAULT_OCCUPIED_THRESH,
-        free_thresh: DEFAULT_FREE_THRESH,
-    })
+    Some(raster(bounds, margin_cells, em.resolution(), |c| {
+        pixel_from_probability(em.p(c))
+    }))
 }
 
 /// The grid a map image describes: pixels of 205 (after `negate`) are unknown

@@ -107,6 +107,15 @@ impl BeamModel {
 /// accepts.
 pub const MAX_COORDINATE: f64 = 1.0e6;
 
+/// Whether scans may be inserted from this pose: finite and within
+/// [`MAX_COORDINATE`] of the origin. Poses this far out are corrupt input, not a
+/// robot: refusing them beats allocating a grid the size of a continent.
+pub(crate) fn is_insertable(world_from_laser: &Pose2) -> bool {
+    world_from_laser.is_finite()
+        && world_from_laser.x.abs() < MAX_COORDINATE
+        && world_from_laser.y.abs() < MAX_COORDINATE
+}
+
 /// Where one beam ends and whether it marks an obstacle there.
 #[derive(Clone, Copy, Debug)]
 struct BeamEnd {
@@ -124,12 +133,7 @@ impl OccupancyGrid {
         scan: &LaserScan,
         model: &BeamModel,
     ) -> usize {
-        // Poses this far out are corrupt input, not a robot: refuse them rather than
-        // allocate a grid the size of a continent.
-        if !(world_from_laser.is_finite()
-            && world_from_laser.x.abs() < MAX_COORDINATE
-            && world_from_laser.y.abs() < MAX_COORDINATE)
-        {
+        if !is_insertable(world_from_laser) {
             return 0;
         }
         let origin = self.cell_from_world([world_from_laser.x, world_from_laser.y]);

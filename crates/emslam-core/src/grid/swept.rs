@@ -20,7 +20,7 @@ use std::f64::consts::TAU;
 use crate::Pose2;
 use crate::scan::LaserScan;
 
-use super::insert::{BeamModel, MAX_COORDINATE};
+use super::insert::{BeamModel, is_insertable};
 use super::tiles::CellIndex;
 use super::{CellRect, OccupancyGrid};
 
@@ -63,11 +63,7 @@ impl OccupancyGrid {
         scan: &LaserScan,
         model: &BeamModel,
     ) -> usize {
-        if !(world_from_laser.is_finite()
-            && world_from_laser.x.abs() < MAX_COORDINATE
-            && world_from_laser.y.abs() < MAX_COORDINATE)
-            || scan.ranges.is_empty()
-        {
+        if !is_insertable(world_from_laser) || scan.ranges.is_empty() {
             return 0;
         }
         // The same per-beam rules as `insert_scan`: long returns are cut and mark

@@ -785,36 +785,26 @@ mod tests {
     #[test]
     fn heading_spread_counts_in_the_pose_entropy_only() {
         let g = room();
-        let ps = uniform(
-            [0.1, -0.1, 0.1, -0.1]
-                .iter()
-                .map(|&t| {
-                    particle(
-                        g.clone(),
-                        TrajectoryNode::child_of(None, Pose2::new(0.0, 0.0, t), 0),
-                        0.0,
-                    )
-                })
-                .collect(),
-        );
-        let m = run(&ps).0;
+        let at_headings = |headings: &[f64]| {
+            uniform(
+                headings
+                    .iter()
+                    .map(|&t| {
+                        particle(
+                            g.clone(),
+                            TrajectoryNode::child_of(None, Pose2::new(0.0, 0.0, t), 0),
+                            0.0,
+                        )
+                    })
+                    .collect(),
+            )
+        };
+        let m = run(&at_headings(&[0.1, -0.1, 0.1, -0.1])).0;
         assert!((m.path_entropy_xy_nats + 10.98).abs() < 0.005);
         // σθ = 0.1 rad instead of the 1 mrad floor: ln(100) more.
         assert!((m.path_entropy_nats - pose_floor() - 100f64.ln()).abs() < 1e-9);
         // Headings across ±π are not spread.
-        let ps = uniform(
-            [PI - 0.1, -PI + 0.1]
-                .iter()
-                .map(|&t| {
-                    particle(
-                        g.clone(),
-                        TrajectoryNode::child_of(None, Pose2::new(0.0, 0.0, t), 0),
-                        0.0,
-                    )
-                })
-                .collect(),
-        );
-        let m = run(&ps).0;
+        let m = run(&at_headings(&[PI - 0.1, -PI + 0.1])).0;
         assert!((m.path_entropy_nats - pose_floor() - 100f64.ln()).abs() < 1e-6);
     }
 

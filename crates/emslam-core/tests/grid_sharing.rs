@@ -4,7 +4,7 @@ use std::sync::Arc;
 use emslam_core::grid::insert::BeamModel;
 use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 
-fn ring_scan(n: usize, r: f32) -> LaserScan {
+pub(crate) fn ring_scan(n: usize, r: f32) -> LaserScan {
     LaserScan {
         angle_start: -std::f64::consts::PI,
         angle_step: std::f64::consts::TAU / n as f64,

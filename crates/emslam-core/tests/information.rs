@@ -18,7 +18,7 @@ use emslam_core::information::{
 use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 use proptest::prelude::*;
 
-fn cell(x: i32, y: i32) -> CellIndex {
+pub(crate) fn cell(x: i32, y: i32) -> CellIndex {
     CellIndex { x, y }
 }
 
@@ -217,9 +217,12 @@ fn em_rejects_bad_weights() {
 /// Particle grids that share tiles the way a particle filter's do: each particle
 /// copies an earlier one (or the base) and then writes a few cells.
 /// Cell writes `(x, y, log-odds)`.
-type Writes = Vec<(i32, i32, i8)>;
+pub(crate) type Writes = Vec<(i32, i32, i8)>;
 
-fn family(base_cells: &[(i32, i32, i8)], children: &[(usize, Writes)]) -> Vec<OccupancyGrid> {
+pub(crate) fn family(
+    base_cells: &[(i32, i32, i8)],
+    children: &[(usize, Writes)],
+) -> Vec<OccupancyGrid> {
     let mut base = OccupancyGrid::new(0.05);
     for &(x, y, v) in base_cells {
         base.set_log_odds(cell(x, y), v);
@@ -276,7 +279,7 @@ fn em_bits_do_not_depend_on_the_thread_count() {
     assert!(stats1.distinct_tiles_visited <= stats1.tile_references);
 }
 
-fn cells_strategy(span: i32, max: usize) -> impl Strategy<Value = Writes> {
+pub(crate) fn cells_strategy(span: i32, max: usize) -> impl Strategy<Value = Writes> {
     proptest::collection::vec((-span..span, -span..span, any::<i8>()), 0..max)
 }
 

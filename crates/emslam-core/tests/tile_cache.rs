@@ -5,14 +5,13 @@ use std::sync::Arc;
 
 use emslam_core::expected::{expected_map, expected_map_dense, expected_map_summary};
 use emslam_core::grid::insert::BeamModel;
-use emslam_core::grid::tiles::{CellIndex, TILE_CELLS, Tile, TileIndex};
+use emslam_core::grid::tiles::{TILE_CELLS, Tile, TileIndex};
 use emslam_core::information::{EntropyRegion, cell_entropy_bits, grid_information};
-use emslam_core::{LaserScan, OccupancyGrid, Pose2};
+use emslam_core::{OccupancyGrid, Pose2};
 use proptest::prelude::*;
 
-fn cell(x: i32, y: i32) -> CellIndex {
-    CellIndex { x, y }
-}
+use crate::grid_sharing::ring_scan;
+use crate::information::{cell, cells_strategy, family};
 
 /// Σ H, Σ (1 − H) over observed cells and the observed count of a tile, cell by cell.
 fn by_hand(tile: &Tile) -> (f64, f64, u32) {
@@ -43,15 +42,6 @@ fn assert_summary_is_fresh(tile: &Tile) {
     );
     // And bitwise what a tile built from the same cells computes.
     assert_eq!(*Tile::from_cells(*tile.cells()).summary(), s);
-}
-
-fn ring_scan(n: usize, r: f32) -> LaserScan {
-    LaserScan {
-        angle_start: -std::f64::consts::PI,
-        angle_step: std::f64::consts::TAU / n as f64,
-        ranges: vec![r; n],
-        no_return_range: 80.0,
-    }
 }
 
 #[test]
@@ -164,31 +154,6 @@ fn a_tile_shared_by_all_gives_bitwise_what_its_unshared_copies_give() {
         s.weighted_particle_information_bits.to_bits(),
         c.weighted_particle_information_bits.to_bits()
     );
-}
-
-/// Cell writes `(x, y, log-odds)`.
-type Writes = Vec<(i32, i32, i8)>;
-
-fn cells_strategy(span: i32, max: usize) -> impl Strategy<Value = Writes> {
-    proptest::collection::vec((-span..span, -span..span, any::<i8>()), 0..max)
-}
-
-/// Particle grids sharing tiles as a filter's do: each copies an earlier one and
-/// writes a few cells.
-fn family(base_cells: &[(i32, i32, i8)], children: &[(usize, Writes)]) -> Vec<OccupancyGrid> {
-    let mut base = OccupancyGrid::new(0.05);
-    for &(x, y, v) in base_cells {
-        base.set_log_odds(cell(x, y), v);
-    }
-    let mut grids = vec![base];
-    for (parent, writes) in children {
-        let mut g = grids[parent % grids.len()].clone();
-        for &(x, y, v) in writes {
-            g.set_log_odds(cell(x, y), v);
-        }
-        grids.push(g);
-    }
-    grids
 }
 
 fn close(a: f64, b: f64) -> bool {

@@ -1,8 +1,8 @@
 //! The filter's configuration: one plain struct with a section per module, with
 //! defaults that work on real logs (intel, aces, fr-clinic) without tuning.
 //!
-//! The TOML sections mirror the structs: `[motion]`, `[matcher]`, `[resampling]`,
-//! `[grid]`, `[update]`. Every field has a default, so a file only states what it
+//! The TOML sections mirror the structs: `[motion]`, `[laser_odometry]`,
+//! `[matcher]`, `[resampling]`, `[grid]`, `[update]`. Every field has a default, so a file only states what it
 //! changes; unknown keys are rejected so a typo does not silently do nothing.
 
 use serde::{Deserialize, Serialize};
@@ -23,6 +23,8 @@ pub struct RbpfConfig {
     pub seed: u64,
     /// Odometry noise of the proposal.
     pub motion: MotionConfig,
+    /// Scan-to-local-map tracking of every scan, which gives the filter its motion.
+    pub laser_odometry: LaserOdometryConfig,
     /// Scan matcher of the improved proposal and the observation likelihood.
     pub matcher: MatcherConfig,
     /// When to resample.
@@ -39,6 +41,7 @@ impl Default for RbpfConfig {
             particles: 30,
             seed: 1,
             motion: MotionConfig::default(),
+            laser_odometry: LaserOdometryConfig::default(),
             matcher: MatcherConfig::default(),
             resampling: ResamplingConfig::default(),
             grid: GridConfig::default(),
@@ -205,6 +208,35 @@ impl GridConfig {
     }
 }
 
+/// The laser odometry ([`crate::frontend`]): every scan matched against a local
+/// map of the recent ones, fused with wheel odometry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LaserOdometryConfig {
+    /// Track every scan (off: the filter moves by wheel odometry alone, as
+    /// GMapping does).
+    pub enabled: bool,
+    /// Travel a local map covers before it restarts, metres (a radian of rotation
+    /// counts as a metre). Long enough to hold the walls a scan needs, short
+    /// enough that the local map's own drift stays below a cell.
+    pub local_map_length: f64,
+    /// Squared Mahalanobis distance of a match from the odometry's prediction
+    /// (under the motion model) beyond which wheel odometry is taken to have
+    /// failed for that scan, and the match is trusted almost alone. 16 is four
+    /// standard deviations.
+    pub gate: f64,
+}
+
+impl Default for LaserOdometryConfig {
+    fn default() -> Self {
+        LaserOdometryConfig {
+            enabled: true,
+            local_map_length: 8.0,
+            gate: 16.0,
+        }
+    }
+}
+
 /// Which scans trigger a filter update (the rest only move the particles).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -252,6 +284,14 @@ impl RbpfConfig {
             )));
         }
         self.motion.noise().validate().map_err(SlamError::Config)?;
+        let o = &self.laser_odometry;
+        if !(o.local_map_length.is_finite() && (0.5..=1000.0).contains(&o.local_map_length)) {
+            return Err(SlamError::Config(format!(
+                "laser_odometry.local_map_length must be in [0.5, 1000] metres, got {}",
+                o.local_map_length
+            )));
+        }
+        positive("laser_odometry.gate", o.gate)?;
         let m = &self.matcher;
         positive("matcher.score_sigma", m.score_sigma)?;
         positive("matcher.linear_step", m.linear_step)?;
@@ -361,6 +401,8 @@ mod tests {
             ("[matcher]\nbeam_skip = 0", "beam_skip"),
             ("[resampling]\nthreshold = 2.0", "resampling.threshold"),
             ("[motion]\nsrr = -0.1", "srr"),
+            ("[laser_odometry]\nlocal_map_length = 0", "local_map_length"),
+            ("[laser_odometry]\ngate = inf", "laser_odometry.gate"),
             ("[grid]\nresolutoin = 0.1", "resolutoin"),
         ] {
             let e = RbpfConfig::from_toml_str(text).unwrap_err().to_string();

@@ -1,11 +1,15 @@
 //! The Rao–Blackwellized particle filter: each particle is a path hypothesis
 //! (a node of the shared trajectory tree) with the map built along it.
 //!
-//! An update (triggered by travel since the last one) runs, for every particle in
-//! parallel: sample the odometry increment from the motion model, scan-match the
-//! new scan against the particle's own map from there (the improved proposal: the
-//! particle moves to the optimum), and weight it by the scan's likelihood at that
-//! pose. Weights are normalised in log space; when N_eff/M falls below the
+//! Every scan first goes through the laser odometry ([`crate::frontend`]), which
+//! matches it against a local map of the last few metres and so follows the robot
+//! where wheel odometry fails (slips, stale or reversed poses). An update
+//! (triggered by that motion since the last one) runs, for every particle in
+//! parallel: move the particle by the increment, scan-match the new scan against
+//! the particle's own map from there (the improved proposal: the particle moves to
+//! the optimum), then spread it by the motion model's noise only in the directions
+//! the scan does not pin down ([`crate::gain::residual`]: along a corridor, not
+//! across it), and weight it by the scan's likelihood at that pose. Weights are normalised in log space; when N_eff/M falls below the
 //! threshold, systematic resampling clones particles (sharing map tiles and
 //! history). Finally every particle fuses the scan into its map, copying only the
 //! tiles it touches.
@@ -25,6 +29,8 @@ use emslam_core::{LaserScan, OccupancyGrid, OdometryNoise, Pose2};
 
 use crate::SlamError;
 use crate::config::RbpfConfig;
+use crate::frontend::{LaserOdometry, Track};
+use crate::gain;
 use crate::matcher::{PreparedScan, ScanMatcher};
 use crate::resample::{effective_sample_size, normalize_log_weights, systematic_resample};
 use crate::trajectory::TrajectoryNode;
@@ -56,8 +62,18 @@ pub struct StepReport {
     pub n_eff: f64,
     /// Scan-matcher score evaluations spent, all particles.
     pub evaluations: u64,
-    /// Particles whose match was rejected (score below the minimum).
+    /// Particles whose match was rejected (score below the minimum, or a
+    /// correction beyond the bounds): they kept the motion model's sample.
     pub rejected_matches: usize,
+    /// Mean over the particles of the fraction of matched end points that found a
+    /// wall where the match ended (0..1; 0 when no update ran).
+    pub match_score: f64,
+    /// The robot's motion from its pose at the last update to this scan, as the
+    /// filter took it (laser odometry, or wheel odometry where that is off). At an
+    /// update scan this is the increment the particles moved by.
+    pub motion_since_update: Pose2,
+    /// What the laser odometry did with this scan (`None` where it is off).
+    pub odometry: Option<Track>,
 }
 
 /// The filter.
@@ -71,6 +87,11 @@ pub struct Rbpf {
     noise: OdometryNoise,
     beam_model: BeamModel,
     matcher: ScanMatcher,
+    /// Laser odometry (`None` when the configuration turns it off).
+    frontend: Option<LaserOdometry>,
+    /// The robot's pose in the motion frame (laser odometry's, else wheel
+    /// odometry's) at the last update.
+    motion_at_update: Pose2,
     particles: Vec<Particle>,
     /// Odometry pose (robot) at each update, indexed by update.
     update_odometry: Vec<Pose2>,
@@ -97,6 +118,15 @@ impl Rbpf {
             noise: config.motion.noise(),
             beam_model: config.grid.beam_model(),
             matcher: ScanMatcher::new(&config.matcher, config.grid.resolution),
+            frontend: config.laser_odometry.enabled.then(|| {
+                LaserOdometry::new(
+                    &config.laser_odometry,
+                    &config.matcher,
+                    config.grid.resolution,
+                    config.motion.noise(),
+                )
+            }),
+            motion_at_update: Pose2::IDENTITY,
             particles: Vec::new(),
             update_odometry: Vec::new(),
             resamplings: 0,
@@ -179,19 +209,34 @@ impl Rbpf {
             n_eff: self.particles.len() as f64,
             evaluations: 0,
             rejected_matches: 0,
+            match_score: 0.0,
+            motion_since_update: Pose2::IDENTITY,
+            odometry: None,
         };
-        let Some(last_odom) = self.update_odometry.last().copied() else {
+        // The motion frame: laser odometry where it runs, else wheel odometry.
+        let motion_pose = match self.frontend.as_mut() {
+            Some(frontend) => {
+                let track = frontend.track(odom_from_robot, &robot_from_laser, scan);
+                report.odometry = Some(track);
+                track.pose
+            }
+            None => odom_from_robot,
+        };
+        if self.update_odometry.is_empty() {
             self.initialize(odom_from_robot, robot_from_laser, scan);
+            self.motion_at_update = motion_pose;
             report.update = Some(0);
             report.n_eff = self.particles.len() as f64;
             return report;
-        };
-        let delta = last_odom.between(&odom_from_robot);
+        }
+        let delta = self.motion_at_update.between(&motion_pose);
+        report.motion_since_update = delta;
         if delta.translation_norm() < self.config.update.linear
             && delta.theta.abs() < self.config.update.angular
         {
             return report;
         }
+        self.motion_at_update = motion_pose;
         let update = self.update_odometry.len();
         self.update_odometry.push(odom_from_robot);
         report.update = Some(update);
@@ -201,26 +246,46 @@ impl Rbpf {
         let mc = &self.config.matcher;
         let (minimum_score, temperature) = (mc.minimum_score, mc.likelihood_temperature);
         let (max_linear, max_angular) = (mc.max_correction_linear, mc.max_correction_angular);
-        let outcomes: Vec<(u32, bool)> = self
+        let sigmas = noise.sigmas(&delta);
+        let outcomes: Vec<(u32, bool, f64)> = self
             .particles
             .par_iter_mut()
             .enumerate()
             .map(|(i, p)| {
                 let mut rng = stream(seed, update, i as u64);
                 let odometry_only = p.world_from_robot * delta;
-                let predicted = p.world_from_robot * noise.sample(&delta, &mut rng);
-                let (pose, evaluations, rejected) = if prepared.is_empty() {
-                    (predicted, 0, true)
+                let sampled = p.world_from_robot * noise.sample(&delta, &mut rng);
+                let (pose, evaluations, rejected, score) = if prepared.is_empty() {
+                    (sampled, 0, true, 0.0)
                 } else {
-                    let m = matcher.optimize(&p.grid, predicted, &robot_from_laser, &prepared);
+                    // Climb from the increment itself, not from a sample of the
+                    // motion noise: at a metre between scans the noise reaches
+                    // beyond the climber's basin, while the increment's own error
+                    // is what the match is there to remove.
+                    let m = matcher.optimize(&p.grid, odometry_only, &robot_from_laser, &prepared);
+                    let score = m.score / prepared.matched_len() as f64;
                     let correction = odometry_only.between(&m.world_from_robot);
-                    if m.score >= minimum_score * prepared.matched_len() as f64
+                    if score >= minimum_score
                         && correction.translation_norm() <= max_linear
                         && correction.theta.abs() <= max_angular
                     {
-                        (m.world_from_robot, m.evaluations, false)
+                        // The particles still differ where the scan is blind: keep
+                        // the part of the motion-noise sample the match cannot see.
+                        let h = matcher.information(
+                            &p.grid,
+                            &m.world_from_robot,
+                            &robot_from_laser,
+                            &prepared,
+                        );
+                        let prior = gain::prior_information(sigmas, p.world_from_robot.theta);
+                        let deviation = gain::difference(&odometry_only, &sampled);
+                        let pose = gain::offset(
+                            &m.world_from_robot,
+                            &gain::residual(&h, &prior, &deviation),
+                        );
+                        (pose, m.evaluations, false, score)
                     } else {
-                        (predicted, m.evaluations, true)
+                        (sampled, m.evaluations, true, score)
                     }
                 };
                 let ll = matcher.log_likelihood(&p.grid, &pose, &robot_from_laser, &prepared)
@@ -229,11 +294,12 @@ impl Rbpf {
                 p.log_weight += ll;
                 p.path_log_likelihood += ll;
                 p.node = TrajectoryNode::child_of(Some(p.node.clone()), pose, update);
-                (evaluations, rejected)
+                (evaluations, rejected, score)
             })
             .collect();
         report.evaluations = outcomes.iter().map(|o| o.0 as u64).sum();
         report.rejected_matches = outcomes.iter().filter(|o| o.1).count();
+        report.match_score = outcomes.iter().map(|o| o.2).sum::<f64>() / outcomes.len() as f64;
 
         let mut log_weights: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
         let weights = normalize_log_weights(&mut log_weights);
@@ -315,8 +381,13 @@ pub(crate) mod tests {
     }
 
     fn started() -> Rbpf {
+        started_with(RbpfConfig::default().laser_odometry)
+    }
+
+    fn started_with(laser_odometry: crate::config::LaserOdometryConfig) -> Rbpf {
         let mut f = Rbpf::new(RbpfConfig {
             particles: 6,
+            laser_odometry,
             ..RbpfConfig::default()
         })
         .unwrap();
@@ -360,12 +431,15 @@ pub(crate) mod tests {
     #[test]
     fn a_zero_threshold_never_resamples() {
         // Odometry says the robot drives 8 m; the scan says it stands still: the
-        // particles disagree, and the default threshold resamples.
-        let resamplings = |threshold: Option<f64>| {
-            let mut f = started();
-            if let Some(t) = threshold {
-                f.set_resampling_threshold(t);
-            }
+        // particles' weights spread, and a threshold of 1 (resample whenever any
+        // weight differs) resamples, while 0 never does. (Laser odometry would
+        // see the robot stand still and never update, so it is off here.)
+        let resamplings = |threshold: f64| {
+            let mut f = started_with(crate::config::LaserOdometryConfig {
+                enabled: false,
+                ..Default::default()
+            });
+            f.set_resampling_threshold(threshold);
             for i in 1..20 {
                 f.process(
                     Pose2::new(0.4 * i as f64, 0.0, 0.0),
@@ -375,7 +449,7 @@ pub(crate) mod tests {
             }
             f.resamplings()
         };
-        assert!(resamplings(None) > 0);
-        assert_eq!(resamplings(Some(0.0)), 0);
+        assert!(resamplings(1.0) > 0);
+        assert_eq!(resamplings(0.0), 0);
     }
 }

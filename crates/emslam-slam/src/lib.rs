@@ -26,6 +26,8 @@
 pub mod config;
 pub mod detect;
 pub mod filter;
+pub mod frontend;
+pub mod gain;
 pub mod matcher;
 pub mod resample;
 pub mod session;

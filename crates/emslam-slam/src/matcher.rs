@@ -20,6 +20,9 @@ struct Points {
     in_laser: Vec<[f64; 2]>,
     /// Unit bearing of each end point in the laser frame.
     bearings: Vec<[f64; 2]>,
+    /// Unit normal of the surface at each end point in the laser frame, from its
+    /// neighbours in the scan; zero where the neighbours do not show a surface.
+    normals: Vec<[f64; 2]>,
 }
 
 /// A scan reduced to what matching needs, for the beams that returned within the
@@ -42,6 +45,7 @@ impl PreparedScan {
         let mut last_kept: Option<[f64; 2]> = None;
         let spacing2 = config.min_point_spacing * config.min_point_spacing;
         let skip = config.beam_skip.max(1);
+        let mut matched_index = Vec::new();
         for (i, (bearing, r)) in scan.beams().enumerate() {
             if !(scan.is_return(r) && (r as f64) <= config.max_range) {
                 continue;
@@ -55,9 +59,12 @@ impl PreparedScan {
             if i % skip == 0 && far_enough {
                 p.matched.in_laser.push(point);
                 p.matched.bearings.push([c, s]);
+                matched_index.push(p.all.in_laser.len() - 1);
                 last_kept = Some(point);
             }
         }
+        p.all.normals = surface_normals(&p.all.in_laser);
+        p.matched.normals = matched_index.iter().map(|&j| p.all.normals[j]).collect();
         p
     }
 
@@ -75,6 +82,41 @@ impl PreparedScan {
     pub fn is_empty(&self) -> bool {
         self.all.in_laser.is_empty()
     }
+}
+
+/// Neighbours within this distance of an end point are on its surface, metres.
+const SURFACE_RADIUS: f64 = 0.25;
+
+/// The unit normal at each point of a scan (points in beam order), from the chord
+/// between the farthest neighbours within two places on either side that lie within
+/// [`SURFACE_RADIUS`]; zero where no such chord exists.
+fn surface_normals(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let near = |a: &[f64; 2], b: &[f64; 2]| {
+        (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) <= SURFACE_RADIUS * SURFACE_RADIUS
+    };
+    (0..points.len())
+        .map(|j| {
+            let p = &points[j];
+            let before = (1..=2)
+                .filter_map(|k| j.checked_sub(k))
+                .filter(|&i| near(&points[i], p))
+                .last()
+                .unwrap_or(j);
+            let after = (1..=2)
+                .map(|k| j + k)
+                .filter(|&i| i < points.len() && near(&points[i], p))
+                .last()
+                .unwrap_or(j);
+            let (a, b) = (&points[before], &points[after]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len = dx.hypot(dy);
+            if before == after || len < 1e-6 {
+                [0.0, 0.0]
+            } else {
+                [-dy / len, dx / len]
+            }
+        })
+        .collect()
 }
 
 /// Entries of the score table (over the squared distances a window can produce).
@@ -124,6 +166,11 @@ impl ScanMatcher {
                 .collect(),
             score_table_scale: scale,
         }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MatcherConfig {
+        &self.config
     }
 
     /// Calls `f(d²)` for every point, with `None` for points that match nothing
@@ -192,6 +239,60 @@ impl ScanMatcher {
             |d2| total += d2.unwrap_or(cap).min(cap) * inv,
         );
         total
+    }
+
+    /// The information matrix (m⁻², m⁻¹ rad⁻¹, rad⁻²) over the robot pose `(x, y, θ)`
+    /// that the matched end points give at `world_from_robot`: point-to-line, each
+    /// end point that finds a wall in the window constrains the pose along its surface
+    /// normal with the likelihood's standard deviation. Along a corridor the normals
+    /// all point across it, and the matrix says nothing about the position along it.
+    pub fn information(
+        &self,
+        grid: &OccupancyGrid,
+        world_from_robot: &Pose2,
+        robot_from_laser: &Pose2,
+        scan: &PreparedScan,
+    ) -> crate::gain::Mat3 {
+        let world_from_laser = *world_from_robot * *robot_from_laser;
+        let (s, c) = world_from_laser.theta.sin_cos();
+        let inv = 1.0 / (self.config.likelihood_sigma * self.config.likelihood_sigma);
+        let mut h = crate::gain::ZERO;
+        let points = &scan.matched;
+        for ((p, b), n) in points
+            .in_laser
+            .iter()
+            .zip(&points.bearings)
+            .zip(&points.normals)
+        {
+            if n[0] == 0.0 && n[1] == 0.0 {
+                continue;
+            }
+            let end = [
+                world_from_laser.x + c * p[0] - s * p[1],
+                world_from_laser.y + s * p[0] + c * p[1],
+            ];
+            let toward_sensor = [-(c * b[0] - s * b[1]), -(s * b[0] + c * b[1])];
+            if grid
+                .nearest_hit_sq(end, toward_sensor, &self.query)
+                .is_none()
+            {
+                continue;
+            }
+            let normal = [c * n[0] - s * n[1], s * n[0] + c * n[1]];
+            // ∂end/∂θ about the robot's position.
+            let lever = [-(end[1] - world_from_robot.y), end[0] - world_from_robot.x];
+            let j = [
+                normal[0],
+                normal[1],
+                normal[0] * lever[0] + normal[1] * lever[1],
+            ];
+            for r in 0..3 {
+                for q in 0..3 {
+                    h[r][q] += j[r] * j[q] * inv;
+                }
+            }
+        }
+        h
     }
 
     /// Hill-climbs from `initial` to the best-scoring robot pose.

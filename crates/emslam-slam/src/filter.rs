@@ -20,6 +20,7 @@ use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 
+use emslam_core::grid::budget::MemoryBudget;
 use emslam_core::grid::insert::BeamModel;
 use emslam_core::{LaserScan, OccupancyGrid, OdometryNoise, Pose2};
 
@@ -75,6 +76,8 @@ pub struct Rbpf {
     /// Odometry pose (robot) at each update, indexed by update.
     update_odometry: Vec<Pose2>,
     resamplings: usize,
+    /// What every particle's map is charged to, if bounded.
+    budget: Option<Arc<MemoryBudget>>,
 }
 
 /// SplitMix64: turns structured seeds into well-spread generator seeds.
@@ -100,8 +103,24 @@ impl Rbpf {
             particles: Vec::new(),
             update_odometry: Vec::new(),
             resamplings: 0,
+            budget: None,
             config,
         })
+    }
+
+    /// Charges every particle's map to `budget` (copy-on-write tiles shared by
+    /// particles are counted once). Once it is spent, map writes that need new tiles
+    /// are dropped and [`MemoryBudget::exceeded`] is set: check
+    /// [`MemoryBudget::check`] after each [`Rbpf::process`] and stop, since the maps
+    /// are incomplete from then on. Set it before the first scan.
+    pub fn with_memory_budget(mut self, budget: Arc<MemoryBudget>) -> Self {
+        self.budget = Some(budget);
+        self
+    }
+
+    /// The budget the maps are charged to, if any.
+    pub fn memory_budget(&self) -> Option<&Arc<MemoryBudget>> {
+        self.budget.as_ref()
     }
 
     /// The configuration in use.
@@ -270,7 +289,11 @@ impl Rbpf {
         // The world frame is the odometry frame at the first scan, so maps and
         // raw odometry can be overlaid.
         let world_from_robot = odom_from_robot;
-        let mut grid = OccupancyGrid::new(self.config.grid.resolution);
+        let resolution = self.config.grid.resolution;
+        let mut grid = match &self.budget {
+            Some(b) => OccupancyGrid::with_budget(resolution, b.clone()),
+            None => OccupancyGrid::new(resolution),
+        };
         grid.insert_scan(
             &(world_from_robot * robot_from_laser),
             scan,

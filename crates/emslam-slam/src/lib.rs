@@ -27,6 +27,7 @@ pub mod config;
 pub mod detect;
 pub mod filter;
 pub mod matcher;
+pub mod memory;
 pub mod resample;
 pub mod session;
 pub mod trajectory;

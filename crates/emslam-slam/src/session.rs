@@ -6,6 +6,7 @@
 //! trajectory has one pose per scan, as tools that evaluate against ground truth
 //! (and users overlaying scans) expect.
 
+use emslam_core::grid::budget::MemoryBudget;
 use emslam_core::{LaserScan, Pose2};
 
 use crate::SlamError;
@@ -44,6 +45,12 @@ impl MappingSession {
             scans: Vec::new(),
             stats: SessionStats::default(),
         })
+    }
+
+    /// Charges the particles' maps to `budget` (see [`Rbpf::with_memory_budget`]).
+    pub fn with_memory_budget(mut self, budget: std::sync::Arc<MemoryBudget>) -> Self {
+        self.filter = self.filter.with_memory_budget(budget);
+        self
     }
 
     /// Feeds one scan (see [`Rbpf::process`]).

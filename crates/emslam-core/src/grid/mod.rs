@@ -9,8 +9,11 @@
 //!
 //! Cloning an [`OccupancyGrid`] is cheap: it copies a small array of `Arc`s. A
 //! particle filter clones grids at resampling and every write copies only the tile
-//! it touches, so particles share all the map they have not changed.
+//! it touches, so particles share all the map they have not changed. A grid made
+//! with [`OccupancyGrid::with_budget`] (and every clone of it) charges its tiles to a
+//! [`budget::MemoryBudget`], which bounds the memory of all the particles together.
 
+pub mod budget;
 pub mod cells;
 pub mod insert;
 pub mod likelihood;
@@ -20,6 +23,7 @@ pub mod tiles;
 
 use std::sync::Arc;
 
+use budget::MemoryBudget;
 use cells::{LogOdds, add_clamped, p_occupied};
 use tiles::{CellIndex, TILE_SIDE, Tile, TileIndex, TileStore};
 
@@ -92,6 +96,25 @@ impl OccupancyGrid {
         }
     }
 
+    /// An empty grid like [`OccupancyGrid::new`] whose tiles, and those of every
+    /// clone of it, are charged to `budget`. Once the budget is spent, writes that
+    /// need a new tile are dropped and [`MemoryBudget::exceeded`] says so; the caller
+    /// checks it and stops.
+    ///
+    /// # Panics
+    /// As [`OccupancyGrid::new`].
+    pub fn with_budget(resolution: f64, budget: Arc<MemoryBudget>) -> Self {
+        OccupancyGrid {
+            tiles: TileStore::with_budget(budget),
+            ..OccupancyGrid::new(resolution)
+        }
+    }
+
+    /// The budget this grid's tiles are charged to, if any.
+    pub fn budget(&self) -> Option<&Arc<MemoryBudget>> {
+        self.tiles.budget()
+    }
+
     /// The part of the grid in tiles `min..=max`, sharing its tiles (no cell is
     /// copied), so measures of a neighbourhood cost what the neighbourhood holds.
     pub fn crop(&self, min: TileIndex, max: TileIndex) -> OccupancyGrid {
@@ -155,13 +178,13 @@ impl OccupancyGrid {
     }
 
     /// Fuses `delta` quanta of log-odds into a cell, clamped to `±clamp` quanta.
-    /// This is eq. (3) of the paper in log-odds form (prior 0.5).
+    /// This is eq. (3) of the paper in log-odds form (prior 0.5). Dropped if the
+    /// grid's budget refuses the tile.
     #[inline]
     pub fn update_cell(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
-        let (t, o) = cell.split();
+        let (t, _) = cell.split();
         self.tiles.reserve(t, t);
-        let cells = self.tiles.get_mut(t).cells_mut();
-        cells[o] = add_clamped(cells[o], delta, clamp);
+        self.update_reserved(cell, delta, clamp);
     }
 
     /// Like [`OccupancyGrid::update_cell`] for a cell already covered by
@@ -169,15 +192,20 @@ impl OccupancyGrid {
     #[inline]
     pub(crate) fn update_reserved(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
         let (t, o) = cell.split();
-        let cells = self.tiles.get_mut(t).cells_mut();
-        cells[o] = add_clamped(cells[o], delta, clamp);
+        if let Some(tile) = self.tiles.get_mut(t) {
+            let cells = tile.cells_mut();
+            cells[o] = add_clamped(cells[o], delta, clamp);
+        }
     }
 
     /// Sets a cell's log-odds directly (for loading maps and building tests).
+    /// Dropped if the grid's budget refuses the tile.
     pub fn set_log_odds(&mut self, cell: CellIndex, value: LogOdds) {
         let (t, o) = cell.split();
         self.tiles.reserve(t, t);
-        self.tiles.get_mut(t).cells_mut()[o] = value;
+        if let Some(tile) = self.tiles.get_mut(t) {
+            tile.cells_mut()[o] = value;
+        }
     }
 
     /// Every allocated tile with its lattice index.

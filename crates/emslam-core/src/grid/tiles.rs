@@ -12,9 +12,15 @@
 //! so the expected-map measures read a tile that every particle shares in `O(1)`
 //! instead of visiting its 4096 cells at every filter step. The cells are private so
 //! that every write goes through [`Tile::cells_mut`], which forgets the figures.
+//!
+//! A store may be charged to a [`MemoryBudget`] ([`TileStore::with_budget`]): each
+//! tile it allocates or copies, and its slot array, count against the budget, and
+//! once the budget is spent the writes that would need more are dropped (see
+//! [`super::budget`]).
 
 use std::sync::{Arc, OnceLock};
 
+use super::budget::{Charge, MemoryBudget, SLOT_BYTES};
 use super::cells::LogOdds;
 
 /// log2 of the tile side in cells.
@@ -92,6 +98,10 @@ pub struct Tile {
     /// A clone made by `Arc::make_mut` copies it, which is right until the clone's
     /// first write, and that write empties it.
     summary: OnceLock<TileSummary>,
+    /// The budget this tile's memory is charged to, if any: never read, held for
+    /// its `Drop`, which gives the bytes back.
+    #[allow(dead_code)]
+    charge: Option<Charge>,
 }
 
 impl Tile {
@@ -105,6 +115,7 @@ impl Tile {
         Tile {
             cells,
             summary: OnceLock::new(),
+            charge: None,
         }
     }
 
@@ -156,15 +167,56 @@ impl std::fmt::Debug for Tile {
 }
 
 /// A growable rectangle of tile slots; empty slots are unknown tiles.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct TileStore {
     origin: TileIndex,
     width: i32,
     height: i32,
     slots: Vec<Option<Arc<Tile>>>,
+    budget: Option<Arc<MemoryBudget>>,
+}
+
+impl Clone for TileStore {
+    /// Shares every tile; the copied slot array is charged to the budget.
+    fn clone(&self) -> Self {
+        if let Some(b) = &self.budget {
+            b.force_charge(self.slots.len() * SLOT_BYTES);
+        }
+        TileStore {
+            origin: self.origin,
+            width: self.width,
+            height: self.height,
+            slots: self.slots.clone(),
+            budget: self.budget.clone(),
+        }
+    }
+}
+
+impl Drop for TileStore {
+    fn drop(&mut self) {
+        if let Some(b) = &self.budget {
+            b.release(self.slots.len() * SLOT_BYTES);
+        }
+    }
 }
 
 impl TileStore {
+    /// An empty store whose tiles and slots are charged to `budget`.
+    pub fn with_budget(budget: Arc<MemoryBudget>) -> Self {
+        TileStore {
+            origin: TileIndex::default(),
+            width: 0,
+            height: 0,
+            slots: Vec::new(),
+            budget: Some(budget),
+        }
+    }
+
+    /// The budget this store is charged to, if any.
+    pub fn budget(&self) -> Option<&Arc<MemoryBudget>> {
+        self.budget.as_ref()
+    }
+
     #[inline]
     fn slot_of(&self, t: TileIndex) -> Option<usize> {
         let dx = t.x.wrapping_sub(self.origin.x);
@@ -183,10 +235,12 @@ impl TileStore {
     }
 
     /// Puts a tile shared with another store at `t` (no copy: the `Arc` is shared).
+    /// Nothing is stored if the budget refuses the slots.
     pub fn insert_shared(&mut self, t: TileIndex, tile: Arc<Tile>) {
         self.reserve(t, t);
-        let slot = self.slot_of(t).expect("reserved");
-        self.slots[slot] = Some(tile);
+        if let Some(slot) = self.slot_of(t) {
+            self.slots[slot] = Some(tile);
+        }
     }
 
     /// Value of one cell (0 = unknown).
@@ -202,6 +256,8 @@ impl TileStore {
     /// Grows the slot rectangle so that it covers tiles `min..=max`.
     /// Grows by at least half again in each direction it extends, so a robot that
     /// explores steadily pays for O(log n) reallocations of the (small) slot array.
+    /// A store whose budget refuses the larger array stays as it is (and later
+    /// writes outside it are dropped).
     pub fn reserve(&mut self, min: TileIndex, max: TileIndex) {
         if self.width > 0 && self.slot_of(min).is_some() && self.slot_of(max).is_some() {
             return;
@@ -233,7 +289,14 @@ impl TileStore {
             }
         }
         let (w, h) = (x1 - x0, y1 - y0);
-        let mut slots = vec![None; (w * h) as usize];
+        let len = w as usize * h as usize;
+        if let Some(b) = &self.budget {
+            if !b.try_charge(len * SLOT_BYTES) {
+                return;
+            }
+            b.release(self.slots.len() * SLOT_BYTES);
+        }
+        let mut slots = vec![None; len];
         for ty in 0..self.height {
             for tx in 0..self.width {
                 let old = (ty * self.width + tx) as usize;
@@ -247,17 +310,41 @@ impl TileStore {
         self.slots = slots;
     }
 
-    /// The tile at `t` for writing: allocated if unknown, copied if shared.
-    /// The slot rectangle must already cover `t` ([`TileStore::reserve`]).
-    ///
-    /// # Panics
-    /// If `t` is outside the reserved rectangle (a bug in the caller, not bad data).
+    /// The tile at `t` for writing: allocated if unknown, copied if shared;
+    /// `None` when `t` is outside the reserved rectangle ([`TileStore::reserve`]) or
+    /// the budget refuses the new tile.
     #[inline]
-    pub fn get_mut(&mut self, t: TileIndex) -> &mut Tile {
-        let s = self
-            .slot_of(t)
-            .expect("TileStore::get_mut outside the reserved rectangle");
-        Arc::make_mut(self.slots[s].get_or_insert_with(|| Arc::new(Tile::unknown())))
+    pub fn get_mut(&mut self, t: TileIndex) -> Option<&mut Tile> {
+        let s = self.slot_of(t)?;
+        // We hold `&mut self` and never make `Weak`s, so a count of 1 cannot grow
+        // under us: the tile is ours to write.
+        if !matches!(&self.slots[s], Some(tile) if Arc::strong_count(tile) == 1) {
+            self.own_slot(s)?;
+        }
+        self.slots[s].as_mut().map(Arc::make_mut)
+    }
+
+    /// Puts a tile of our own in slot `s`: a copy of the shared one, or a new
+    /// unknown tile; `None` if the budget refuses it.
+    #[cold]
+    fn own_slot(&mut self, s: usize) -> Option<()> {
+        let charge = match &self.budget {
+            Some(b) => Some(Charge::tile(b)?),
+            None => None,
+        };
+        let tile = match &self.slots[s] {
+            Some(shared) => Tile {
+                cells: shared.cells,
+                summary: shared.summary.clone(),
+                charge,
+            },
+            None => Tile {
+                charge,
+                ..Tile::unknown()
+            },
+        };
+        self.slots[s] = Some(Arc::new(tile));
+        Some(())
     }
 
     /// Every allocated tile with its index, in row-major slot order.
@@ -300,10 +387,10 @@ mod tests {
         let mut s = TileStore::default();
         let a = TileIndex { x: 0, y: 0 };
         s.reserve(a, a);
-        s.get_mut(a).cells_mut()[5] = 7;
+        s.get_mut(a).unwrap().cells_mut()[5] = 7;
         let far = TileIndex { x: -10, y: 12 };
         s.reserve(far, far);
-        s.get_mut(far).cells_mut()[0] = -3;
+        s.get_mut(far).unwrap().cells_mut()[0] = -3;
         assert_eq!(s.get(a).map(|t| t.cells()[5]), Some(7));
         assert_eq!(s.get(far).map(|t| t.cells()[0]), Some(-3));
         assert_eq!(s.allocated(), 2);
@@ -317,12 +404,49 @@ mod tests {
         let t0 = TileIndex { x: 0, y: 0 };
         let t1 = TileIndex { x: 1, y: 0 };
         a.reserve(t0, t1);
-        a.get_mut(t0).cells_mut()[0] = 1;
-        a.get_mut(t1).cells_mut()[0] = 1;
+        a.get_mut(t0).unwrap().cells_mut()[0] = 1;
+        a.get_mut(t1).unwrap().cells_mut()[0] = 1;
         let mut b = a.clone();
-        b.get_mut(t1).cells_mut()[0] = 9;
+        b.get_mut(t1).unwrap().cells_mut()[0] = 9;
         assert!(Arc::ptr_eq(a.get(t0).unwrap(), b.get(t0).unwrap()));
         assert!(!Arc::ptr_eq(a.get(t1).unwrap(), b.get(t1).unwrap()));
         assert_eq!(a.get(t1).unwrap().cells()[0], 1);
+    }
+
+    #[test]
+    fn a_budget_counts_distinct_tiles_and_refuses_past_its_limit() {
+        use crate::grid::budget::TILE_BYTES;
+        let budget = Arc::new(MemoryBudget::new(1 << 20));
+        let (t0, t1) = (TileIndex { x: 0, y: 0 }, TileIndex { x: 1, y: 0 });
+        let mut a = TileStore::with_budget(budget.clone());
+        a.reserve(t0, t1);
+        let slots = budget.used_bytes();
+        a.get_mut(t0).unwrap().cells_mut()[0] = 1;
+        a.get_mut(t1).unwrap().cells_mut()[0] = 1;
+        assert_eq!(budget.used_bytes(), slots + 2 * TILE_BYTES);
+        let mut b = a.clone();
+        assert_eq!(
+            budget.used_bytes(),
+            2 * slots + 2 * TILE_BYTES,
+            "tiles shared"
+        );
+        b.get_mut(t1).unwrap().cells_mut()[0] = 9;
+        assert_eq!(budget.used_bytes(), 2 * slots + 3 * TILE_BYTES, "one copy");
+        drop(a);
+        assert_eq!(budget.used_bytes(), slots + 2 * TILE_BYTES);
+        drop(b);
+        assert_eq!(budget.used_bytes(), 0);
+        assert!(!budget.exceeded());
+
+        let small = Arc::new(MemoryBudget::new(slots + TILE_BYTES));
+        let mut c = TileStore::with_budget(small.clone());
+        c.reserve(t0, t1);
+        assert!(c.get_mut(t0).is_some());
+        assert!(c.get_mut(t1).is_none(), "the second tile does not fit");
+        assert!(small.exceeded());
+        assert!(c.get(t1).is_none());
+        // Writes to the tile it owns still go through.
+        c.get_mut(t0).unwrap().cells_mut()[3] = 5;
+        assert_eq!(c.cell(CellIndex { x: 3, y: 0 }), 5);
     }
 }

@@ -2,12 +2,14 @@
 //! configurations, call the libraries and report; no algorithm lives here.
 
 mod bench;
+mod budget;
 mod demo;
 mod eval;
 mod explore;
 mod explore_picture;
 mod figure;
 mod info;
+mod interrupt;
 mod map;
 mod mapscore;
 mod metrics;
@@ -65,8 +67,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
     }
+    let cancel = interrupt::install()?;
     match cli.command {
-        Command::Map(args) => map::run(args),
+        Command::Map(args) => map::run(args, &cancel),
         Command::Eval(args) => eval::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Demo(args) => demo::run(args),

@@ -10,16 +10,29 @@ use clap::Args;
 use serde_json::json;
 
 use emslam_core::Pose2;
+use emslam_core::cancel::Cancel;
 use emslam_io::carmen::{LaserLog, ReadOptions, read_log};
 use emslam_io::mapimage::{self, MapImage};
 use emslam_io::trajectory::{Stamped, write_trajectory};
+use emslam_slam::memory::estimate_memory;
 use emslam_slam::{MappingSession, RbpfConfig};
 
+use crate::interrupt;
 use crate::metrics::MetricsRecorder;
 use crate::util::{ensure_dir, peak_rss_bytes, write_json};
 
 /// Arguments of `emslam map`.
 #[derive(Args, Debug)]
+#[command(after_help = "\
+Memory: the maps (all particles' tiles, shared copy-on-write) may use --max-memory (default:
+half the physical memory) less what the process holds when it starts and a tenth for the rest.
+A run whose estimate does not fit is refused before it starts, and one whose maps pass the
+budget stops at once; both exit with status 2, say what to change, and write nothing.
+
+Ctrl-C (SIGINT) or SIGTERM: mapping stops at the next scan and the outputs of the scans
+processed so far are written, with \"interrupted\": true and the last scan in summary.json;
+the exit status is then 130 (SIGINT) or 143 (SIGTERM). A second Ctrl-C quits at once,
+leaving whatever was already written (each file is complete or absent).")]
 pub struct MapArgs {
     /// The log: CARMEN text, gzip or bzip2 (detected from the content).
     pub log: PathBuf,
@@ -52,6 +65,10 @@ pub struct MapArgs {
     /// Write the expected map as em_XXXXX.png every K filter updates (0: never).
     #[arg(long, value_name = "K", default_value_t = 0)]
     pub em_snapshots: usize,
+    /// Most memory the run may use, e.g. 4G or 512M (default: half the physical
+    /// memory).
+    #[arg(long, value_name = "SIZE", value_parser = crate::budget::parse_size)]
+    pub max_memory: Option<u64>,
 }
 
 /// Builds the filter configuration: defaults, then the file, then the flags.
@@ -72,8 +89,8 @@ pub fn config_from(args: &MapArgs) -> anyhow::Result<RbpfConfig> {
     Ok(config)
 }
 
-/// Runs `emslam map`.
-pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
+/// Runs `emslam map`; `cancel` stops it between scans (see the command's help).
+pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     let config = config_from(&args)?;
     let started = Instant::now();
     let options = ReadOptions {
@@ -84,13 +101,42 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         ..ReadOptions::default()
     };
     let log = read_log(&args.log, &options)?;
+    if let Err(c) = cancel.check() {
+        eprintln!(
+            "{}: stopped while reading the log; nothing was written",
+            interrupt::signal_name(c)
+        );
+        return Ok(interrupt::exit_code(c));
+    }
+    let plan = crate::budget::Plan::new(args.max_memory)?;
+    let estimate = estimate_memory(
+        log.lasers
+            .iter()
+            .map(|l| (l.odom_from_robot, l.robot_from_laser, &l.scan)),
+        &config,
+    );
+    plan.check_estimate(&estimate, &config)?;
+    let created_out = !args.out.exists();
     ensure_dir(&args.out)?;
 
     let progress = crate::util::mapping_progress(log.lasers.len(), args.quiet);
-    let mut session = MappingSession::new(config.clone())?;
+    let mut session = MappingSession::new(config.clone())?.with_memory_budget(plan.budget.clone());
     let mut metrics = MetricsRecorder::new(&args.out, args.metrics_every, args.em_snapshots);
+    let mut interrupted = None;
     for (i, laser) in log.lasers.iter().enumerate() {
+        if let Err(c) = cancel.check() {
+            interrupted = Some((c, i));
+            break;
+        }
         let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
+        if let Err(e) = plan.budget.check() {
+            progress.finish_and_clear();
+            metrics.discard();
+            if created_out {
+                let _ = std::fs::remove_dir_all(&args.out);
+            }
+            return Err(plan.exceeded(e, &estimate, &config, i + 1, log.lasers.len()));
+        }
         metrics.after_scan(session.filter(), i, laser, &report)?;
         if i % 64 == 0 {
             progress.set_position(i as u64);
@@ -98,6 +144,13 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         }
     }
     progress.finish_and_clear();
+    if let Some((c, next)) = interrupted {
+        eprintln!(
+            "{}: stopped after scan {next} of {}; writing the outputs of the scans processed so far (Ctrl-C again to quit at once)",
+            interrupt::signal_name(c),
+            log.lasers.len()
+        );
+    }
     let mapping_s = started.elapsed().as_secs_f64();
 
     let trajectory = session.corrected_trajectory();
@@ -109,7 +162,23 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
     let measures = metrics.finish(session.filter())?;
 
     let stats = session.stats();
+    let processed = stats.scans;
     let summary = json!({
+        "interrupted": interrupted.is_some(),
+        "scans_processed": processed,
+        "last_scan": processed.checked_sub(1).map(|i| json!({
+            "index": i,
+            "line": log.lasers[i].line,
+            "timestamp": log.lasers[i].timestamp,
+        })),
+        "memory": {
+            "limit_bytes": plan.limit,
+            "in_use_at_start_bytes": plan.in_use,
+            "maps_budget_bytes": plan.budget.limit_bytes(),
+            "maps_peak_bytes": plan.budget.peak_bytes(),
+            "maps_estimate_bytes": estimate.bytes,
+            "estimate": estimate,
+        },
         "log": args.log.display().to_string(),
         "emslam_version": env!("CARGO_PKG_VERSION"),
         "seed": config.seed,
@@ -132,6 +201,14 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         "metrics_time_s": measures["metrics_time_s"],
     });
     write_json(&args.out.join("summary.json"), &summary)?;
+    if let Some((c, _)) = interrupted {
+        eprintln!(
+            "interrupted: mapped {processed} of {} scans; outputs in {} (\"interrupted\": true in summary.json)",
+            log.lasers.len(),
+            args.out.display()
+        );
+        return Ok(interrupt::exit_code(c));
+    }
     if !args.quiet {
         eprintln!(
             "mapped {} scans ({} updates, {} resamplings) in {:.1} s; outputs in {}",

@@ -58,6 +58,7 @@ pub struct MetricsRecorder {
     last_measure_s: f64,
     snapshot_s: f64,
     snapshots_written: usize,
+    snapshot_paths: Vec<PathBuf>,
 }
 
 impl MetricsRecorder {
@@ -79,6 +80,7 @@ impl MetricsRecorder {
             last_measure_s: 0.0,
             snapshot_s: 0.0,
             snapshots_written: 0,
+            snapshot_paths: Vec::new(),
         }
     }
 
@@ -146,10 +148,18 @@ impl MetricsRecorder {
                 mapimage::write_png_gray(&path, img.width, img.height, &img.pixels)
                     .with_context(|| format!("cannot write {}", path.display()))?;
                 self.snapshots_written += 1;
+                self.snapshot_paths.push(path);
             }
             self.snapshot_s += started.elapsed().as_secs_f64();
         }
         Ok(())
+    }
+
+    /// Removes the snapshots written so far (a run that failed leaves no outputs).
+    pub fn discard(&self) {
+        for p in &self.snapshot_paths {
+            let _ = std::fs::remove_file(p);
+        }
     }
 
     /// Writes `expected_map.png` (+ `.yaml`) of the final particles and, when rows

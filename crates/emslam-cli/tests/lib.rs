@@ -10,6 +10,7 @@ mod demo;
 mod eval_truth;
 mod explore;
 mod figure;
+mod limits;
 mod real_data;
 mod simulate;
 mod uncertainty;

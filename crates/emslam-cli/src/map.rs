@@ -12,7 +12,7 @@ use serde_json::json;
 use emslam_core::Pose2;
 use emslam_core::cancel::Cancel;
 use emslam_io::carmen::{LaserLog, ReadOptions, read_log};
-use emslam_io::mapimage::{self, MapImage};
+use emslam_io::mapimage;
 use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_slam::memory::estimate_memory;
 use emslam_slam::{MappingSession, RbpfConfig};
@@ -222,23 +222,31 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The map images and the trajectory, each written atomically.
+/// The map files (map.pgm + map.yaml at full resolution, the map.png picture with
+/// the path and a scale bar), streamed row by row, and the trajectory, each written
+/// atomically.
 fn write_outputs(
     out: &Path,
     log: &LaserLog,
     trajectory: &[Pose2],
     grid: &emslam_core::OccupancyGrid,
 ) -> anyhow::Result<()> {
-    let image: MapImage =
-        mapimage::image_from_grid(grid, 10).context("the best particle's map is empty")?;
-    mapimage::write_pgm_yaml(out, "map", &image)
-        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
-    let mut rgb = mapimage::rgb_from_image(&image);
+    let frame = mapimage::grid_frame(grid, 10).context("the best particle's map is empty")?;
     let path: Vec<[f64; 2]> = trajectory.iter().map(|p| [p.x, p.y]).collect();
-    mapimage::draw_polyline(&mut rgb, &image, &path, [220, 30, 30]);
-    let png = out.join("map.png");
-    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
-        .with_context(|| format!("cannot write {}", png.display()))?;
+    let lines = [mapimage::Polyline {
+        points_in_world: &path,
+        color: [220, 30, 30],
+    }];
+    let picture = mapimage::Picture {
+        lines: &lines,
+        ..mapimage::Picture::default()
+    };
+    mapimage::write_grid_files(out, "map", grid, &frame, &picture).with_context(|| {
+        format!(
+            "cannot write map.pgm / map.yaml / map.png in {}",
+            out.display()
+        )
+    })?;
     let stamped: Vec<Stamped> = log
         .lasers
         .iter()

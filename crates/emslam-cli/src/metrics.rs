@@ -143,10 +143,15 @@ impl MetricsRecorder {
         }
         if let Some(em) = em {
             let started = Instant::now();
-            if let Some(img) = mapimage::image_from_expected_map(&em, MARGIN_CELLS) {
-                let path = self.out.join(format!("em_{update:05}.png"));
-                mapimage::write_png_gray(&path, img.width, img.height, &img.pixels)
-                    .with_context(|| format!("cannot write {}", path.display()))?;
+            let path = self.out.join(format!("em_{update:05}.png"));
+            let written = mapimage::write_expected_map_picture(
+                &path,
+                &em,
+                MARGIN_CELLS,
+                &mapimage::Picture::default(),
+            )
+            .with_context(|| format!("cannot write {}", path.display()))?;
+            if written.is_some() {
                 self.snapshots_written += 1;
                 self.snapshot_paths.push(path);
             }
@@ -177,16 +182,24 @@ impl MetricsRecorder {
             .context("cannot measure the final particles")?
             .into_iter()
             .fold(f64::INFINITY, f64::min);
-        let (last, em) =
-            measure_with_map(filter, &self.config).context("cannot measure the final particles")?;
-        let img = mapimage::image_from_expected_map(&em, MARGIN_CELLS)
-            .context("the expected map is empty")?;
-        mapimage::write_png_yaml(&self.out, "expected_map", &img).with_context(|| {
+        let last = measure(filter, &self.config).context("cannot measure the final particles")?;
+        let grids: Vec<&emslam_core::OccupancyGrid> =
+            filter.particles().iter().map(|p| &p.grid).collect();
+        mapimage::write_expected_map_files(
+            &self.out,
+            "expected_map",
+            &grids,
+            &filter.weights(),
+            MARGIN_CELLS,
+            &mapimage::Picture::default(),
+        )
+        .with_context(|| {
             format!(
-                "cannot write expected_map.png / expected_map.yaml in {}",
+                "cannot write expected_map.pgm / .yaml / .png in {}",
                 self.out.display()
             )
-        })?;
+        })?
+        .context("the expected map is empty")?;
         if self.enabled() {
             self.write_csv()?;
             self.write_plot()?;

@@ -13,17 +13,26 @@
 //!
 //! Sizes are capped at [`MAX_SIDE`] pixels a side; every malformed file is a
 //! [`MapError`] naming the file (and the line, for YAML and ASCII PGM).
+//!
+//! The outputs of a mapping run are written row by row ([`write_grid_files`],
+//! [`write_expected_map_files`], [`write_picture`]), never as a whole image in
+//! memory: the PGM keeps one pixel per cell, the PNG picture for people is shrunk to
+//! at most [`DEFAULT_MAX_SIDE`] pixels a side and carries a scale bar in metres.
 
 mod pgm;
 mod png_io;
+mod render;
 mod yaml;
+
+pub use render::{
+    DEFAULT_MAX_SIDE, Frame, Picture, PictureInfo, Polyline, write_pgm_yaml_rows, write_picture,
+};
 
 use std::io;
 use std::path::{Path, PathBuf};
 
 use emslam_core::grid::CellRect;
 use emslam_core::grid::cells::{LogOdds, log_odds_from_probability, p_occupied};
-use emslam_core::grid::raycast::trace_line;
 use emslam_core::grid::tiles::CellIndex;
 use emslam_core::information::OBSERVED_TOLERANCE;
 use emslam_core::{ExpectedMap, OccupancyGrid};
@@ -476,10 +485,10 @@ fn clip(a: [f64; 2], b: [f64; 2], w: f64, h: f64) -> Option<([f64; 2], [f64; 2])
 /// points break the line; a single point draws one pixel. Pixels outside `rgb` (if
 /// it does not match `img`) are left alone.
 pub fn draw_polyline(rgb: &mut [u8], img: &MapImage, points_in_world: &[[f64; 2]], color: [u8; 3]) {
-    if img.width == 0 || img.height == 0 || !(img.resolution.is_finite() && img.resolution > 0.0) {
+    if !(img.resolution.is_finite() && img.resolution > 0.0) {
         return;
     }
-    let (w, h) = (img.width as f64, img.height as f64);
+    let h = img.height as f64;
     // Continuous pixel coordinates: column from the left, row from the top.
     let to_pixel = |p: &[f64; 2]| {
         [
@@ -487,39 +496,149 @@ pub fn draw_polyline(rgb: &mut [u8], img: &MapImage, points_in_world: &[[f64; 2]
             h - (p[1] - img.origin[1]) / img.resolution,
         ]
     };
-    // Images are at most MAX_SIDE pixels a side, so columns and rows fit in i32.
-    let cell = |p: [f64; 2]| CellIndex {
-        x: (p[0].floor() as i64).clamp(0, img.width as i64 - 1) as i32,
-        y: (p[1].floor() as i64).clamp(0, img.height as i64 - 1) as i32,
-    };
-    let mut plot = |c: CellIndex| {
-        let (col, row) = (c.x, c.y);
-        let i = (row as usize * img.width + col as usize) * 3;
+    render::trace_in_image(points_in_world, to_pixel, img.width, img.height, |c| {
+        let i = (c.y as usize * img.width + c.x as usize) * 3;
         if let Some(px) = rgb.get_mut(i..i + 3) {
             px.copy_from_slice(&color);
         }
+    });
+}
+
+/// The frame of the observed part of a grid with `margin_cells` of unknown around
+/// it (what [`image_from_grid`] covers); `None` when nothing was observed.
+pub fn grid_frame(grid: &OccupancyGrid, margin_cells: usize) -> Option<Frame> {
+    Some(Frame::around(
+        grid.known_bounds()?,
+        margin_cells,
+        grid.resolution(),
+    ))
+}
+
+/// The pixel of each cell of `grid` (see the module docs).
+fn grid_pixels(grid: &OccupancyGrid) -> impl Fn(CellIndex) -> u8 + '_ {
+    let mut lut = [0u8; 256];
+    for (i, slot) in lut.iter_mut().enumerate() {
+        *slot = pixel_from_log_odds(i as u8 as i8, DEFAULT_OCCUPIED_THRESH, DEFAULT_FREE_THRESH);
+    }
+    move |c| lut[grid.log_odds(c) as u8 as usize]
+}
+
+/// Writes a grid's map files, each streamed row by row and atomically:
+/// `dir/stem.pgm` + `dir/stem.yaml` at one pixel per cell of `frame`, and the
+/// picture `dir/stem.png` as `picture` says (shrunk, lines, scale bar).
+///
+/// # Errors
+/// As [`write_pgm_yaml_rows`] and [`write_picture`].
+pub fn write_grid_files(
+    dir: &Path,
+    stem: &str,
+    grid: &OccupancyGrid,
+    frame: &Frame,
+    picture: &Picture<'_>,
+) -> io::Result<PictureInfo> {
+    write_pgm_yaml_rows(dir, stem, frame, grid_pixels(grid))?;
+    write_picture(
+        &dir.join(format!("{stem}.png")),
+        frame,
+        picture,
+        grid_pixels(grid),
+    )
+}
+
+/// The rectangle of cells observed in any of `grids`, each distinct (shared) tile
+/// read once.
+fn union_of_known_bounds(grids: &[&OccupancyGrid]) -> Option<CellRect> {
+    let mut seen = std::collections::HashSet::new();
+    let mut rect: Option<CellRect> = None;
+    for g in grids {
+        for (t, tile) in g.tiles() {
+            if !seen.insert(std::sync::Arc::as_ptr(tile)) {
+                continue;
+            }
+            for (o, &v) in tile.cells().iter().enumerate() {
+                if v != 0 {
+                    let c = t.cell(o);
+                    let r = CellRect { min: c, max: c };
+                    rect = Some(rect.map_or(r, |q| q.union(&r)));
+                }
+            }
+        }
+    }
+    rect
+}
+
+/// Writes the expected map of `grids` weighted by `weights` as `dir/stem.pgm` +
+/// `dir/stem.yaml` (grey levels without thresholds, one pixel per cell) and the
+/// picture `dir/stem.png`, streamed: the expected map is computed one row of tiles
+/// at a time over crops of the grids (which share their tiles), so memory stays at
+/// one band of the map whatever its size. Returns `Ok(None)` when nothing is
+/// observed.
+///
+/// # Errors
+/// `InvalidInput` for unusable weights, otherwise as [`write_grid_files`].
+pub fn write_expected_map_files(
+    dir: &Path,
+    stem: &str,
+    grids: &[&OccupancyGrid],
+    weights: &[f64],
+    margin_cells: usize,
+    picture: &Picture<'_>,
+) -> io::Result<Option<PictureInfo>> {
+    emslam_core::expected::normalized_weights(weights, grids.len())
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e.to_string()))?;
+    let Some(bounds) = union_of_known_bounds(grids) else {
+        return Ok(None);
     };
-    let finite = |p: &[f64; 2]| p[0].is_finite() && p[1].is_finite();
-    if let [only] = points_in_world {
-        let p = to_pixel(only);
-        if finite(&p) && (0.0..w).contains(&p[0]) && (0.0..h).contains(&p[1]) {
-            plot(cell(p));
+    let resolution = grids[0].resolution();
+    let frame = Frame::around(bounds, margin_cells, resolution);
+    let (tmin, _) = frame.bounds.min.split();
+    let (tmax, _) = frame.bounds.max.split();
+    let banded = || {
+        let mut band: Option<(i32, Option<ExpectedMap>)> = None;
+        move |c: CellIndex| {
+            let (t, _) = c.split();
+            if band.as_ref().is_none_or(|(row, _)| *row != t.y) {
+                let lo = emslam_core::grid::tiles::TileIndex { x: tmin.x, y: t.y };
+                let hi = emslam_core::grid::tiles::TileIndex { x: tmax.x, y: t.y };
+                let crops: Vec<OccupancyGrid> = grids.iter().map(|g| g.crop(lo, hi)).collect();
+                let refs: Vec<&OccupancyGrid> = crops.iter().collect();
+                let em = emslam_core::expected_map(&refs, weights)
+                    .ok()
+                    .map(|(em, _)| em);
+                band = Some((t.y, em));
+            }
+            match band.as_ref().and_then(|(_, em)| em.as_ref()) {
+                Some(em) => pixel_from_probability(em.p(c)),
+                None => UNKNOWN_PIXEL,
+            }
         }
-        return;
-    }
-    for pair in points_in_world.windows(2) {
-        let (a, b) = (to_pixel(&pair[0]), to_pixel(&pair[1]));
-        if !(finite(&a) && finite(&b)) {
-            continue;
-        }
-        let Some((a, b)) = clip(a, b, w, h) else {
-            continue;
-        };
-        // Both end points are inside after clipping, and so is every pixel between.
-        let end = cell(b);
-        trace_line(cell(a), end, &mut plot);
-        plot(end);
-    }
+    };
+    write_pgm_yaml_rows(dir, stem, &frame, banded())?;
+    write_picture(&dir.join(format!("{stem}.png")), &frame, picture, banded()).map(Some)
+}
+
+/// Writes an expected map held in memory as a picture (shrunk, scale bar), cropped
+/// like [`image_from_expected_map`]; `Ok(None)` when nothing is observed.
+///
+/// # Errors
+/// As [`write_picture`].
+pub fn write_expected_map_picture(
+    path: &Path,
+    em: &ExpectedMap,
+    margin_cells: usize,
+    picture: &Picture<'_>,
+) -> io::Result<Option<PictureInfo>> {
+    let observed = |p: f32| (p - 0.5).abs() > OBSERVED_TOLERANCE;
+    let Some(bounds) = em
+        .cells()
+        .filter(|&(_, p)| observed(p))
+        .map(|(c, _)| CellRect { min: c, max: c })
+        .reduce(|a, b| a.union(&b))
+    else {
+        return Ok(None);
+    };
+    let frame = Frame::around(bounds, margin_cells, em.resolution());
+    write_picture(path, &frame, picture, |c| pixel_from_probability(em.p(c))).map(Some)
 }
 
 #[cfg(test)]

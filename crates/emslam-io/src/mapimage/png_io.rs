@@ -10,7 +10,7 @@ use super::{MAX_SIDE, MapError, UNKNOWN_PIXEL};
 /// claim gigabytes of pixels.
 const MAX_DECODED_BYTES: usize = 1 << 30;
 
-fn to_io(e: png::EncodingError) -> io::Error {
+pub(super) fn to_io(e: png::EncodingError) -> io::Error {
     match e {
         png::EncodingError::IoError(e) => e,
         other => io::Error::other(other),

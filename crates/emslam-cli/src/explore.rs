@@ -230,12 +230,7 @@ pub fn score(
 /// The exploration configuration: defaults (or the file), then the flags.
 fn explore_config(args: &ExploreArgs) -> anyhow::Result<ExploreConfig> {
     let mut c = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
-            toml::from_str::<ExploreConfig>(&text)
-                .with_context(|| format!("in {}", path.display()))?
-        }
+        Some(path) => ExploreConfig::from_toml_file(path)?,
         None => ExploreConfig::default(),
     };
     if let Some(d) = args.max_distance {

@@ -44,12 +44,7 @@ pub fn mapping_progress(scans: usize, quiet: bool) -> indicatif::ProgressBar {
 /// The filter configuration in `path` (TOML), or the defaults when there is none.
 pub fn load_config(path: Option<&Path>) -> anyhow::Result<emslam_slam::RbpfConfig> {
     match path {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read configuration {}", path.display()))?;
-            emslam_slam::RbpfConfig::from_toml_str(&text)
-                .with_context(|| format!("in {}", path.display()))
-        }
+        Some(path) => Ok(emslam_slam::RbpfConfig::from_toml_file(path)?),
         None => Ok(emslam_slam::RbpfConfig::default()),
     }
 }

@@ -244,6 +244,25 @@ pub struct ExploreConfig {
 }
 
 impl ExploreConfig {
+    /// Reads, parses and validates a TOML file; every error names the file (and the
+    /// line and column, or the field).
+    pub fn from_toml_file(path: &std::path::Path) -> Result<Self, ExploreError> {
+        let in_file = |message: String| ExploreError::ConfigFile {
+            path: path.display().to_string(),
+            message,
+        };
+        let bytes = std::fs::read(path).map_err(|e| in_file(format!("cannot read it: {e}")))?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            in_file(format!(
+                "not UTF-8 text (invalid byte at offset {})",
+                e.valid_up_to()
+            ))
+        })?;
+        let config: ExploreConfig = toml::from_str(text).map_err(|e| in_file(e.to_string()))?;
+        config.validate().map_err(|e| in_file(e.to_string()))?;
+        Ok(config)
+    }
+
     /// Checks every field; the error names it.
     pub fn validate(&self) -> Result<(), ExploreError> {
         let p = &self.planner;

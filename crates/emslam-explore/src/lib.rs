@@ -57,6 +57,14 @@ pub enum ExploreError {
     /// A configuration value is out of range.
     #[error("invalid exploration configuration: {0}")]
     Config(String),
+    /// An exploration configuration file does not parse or holds an invalid value.
+    #[error("{path}: {message}")]
+    ConfigFile {
+        /// The file.
+        path: String,
+        /// What is wrong, with the line and column or the field.
+        message: String,
+    },
     /// The filter has processed no scan yet.
     #[error("the filter has no particles yet")]
     NoScan,

@@ -68,6 +68,14 @@ pub enum ScenarioError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A value in a scenario file is refused ([`ScenarioError::Invalid`] with the file).
+    #[error("{}: {source}", path.display())]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        source: Box<ScenarioError>,
+    },
     /// The scenario file could not be read.
     #[error("cannot read scenario {}: {source}", path.display())]
     Io {
@@ -90,6 +98,7 @@ impl ScenarioError {
     pub fn field(&self) -> Option<&str> {
         match self {
             ScenarioError::Invalid { field, .. } => Some(field),
+            ScenarioError::InFile { source, .. } => source.field(),
             _ => None,
         }
     }
@@ -329,9 +338,19 @@ impl Scenario {
     /// Reads, parses and validates a scenario file; a relative image path in it
     /// is taken relative to the file's folder.
     pub fn from_toml_file(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let io = |source| ScenarioError::Io {
             path: path.to_path_buf(),
             source,
+        };
+        let bytes = std::fs::read(path).map_err(io)?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!(
+                    "not UTF-8 text (invalid byte at offset {})",
+                    e.utf8_error().valid_up_to()
+                ),
+            ))
         })?;
         let mut scenario: Scenario =
             toml::from_str(&text).map_err(|source| ScenarioError::Toml {
@@ -344,7 +363,10 @@ impl Scenario {
         {
             *image = dir.join(&*image);
         }
-        scenario.validate()?;
+        scenario.validate().map_err(|e| ScenarioError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })?;
         Ok(scenario)
     }
 

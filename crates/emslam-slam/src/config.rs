@@ -243,6 +243,26 @@ impl RbpfConfig {
         Ok(config)
     }
 
+    /// Reads and parses a TOML configuration file; every error names the file
+    /// (and, from the TOML parser, the line and column, or the offending key).
+    pub fn from_toml_file(path: &std::path::Path) -> Result<Self, SlamError> {
+        let in_file = |message: String| SlamError::ConfigFile {
+            path: path.display().to_string(),
+            message,
+        };
+        let bytes = std::fs::read(path).map_err(|e| in_file(format!("cannot read it: {e}")))?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            in_file(format!(
+                "not UTF-8 text (invalid byte at offset {})",
+                e.valid_up_to()
+            ))
+        })?;
+        Self::from_toml_str(text).map_err(|e| match e {
+            SlamError::Config(m) => in_file(m),
+            other => other,
+        })
+    }
+
     /// Checks every parameter; the error names the offending one.
     pub fn validate(&self) -> Result<(), SlamError> {
         if !(1..=100_000).contains(&self.particles) {

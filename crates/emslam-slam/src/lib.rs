@@ -44,4 +44,12 @@ pub enum SlamError {
     /// A configuration value is out of range or a file does not parse.
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// A configuration file does not parse or holds an invalid value.
+    #[error("{path}: invalid configuration: {message}")]
+    ConfigFile {
+        /// The file.
+        path: String,
+        /// What is wrong, with the line and column or the key.
+        message: String,
+    },
 }

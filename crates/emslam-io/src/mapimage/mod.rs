@@ -301,6 +301,7 @@ pub fn write_png_yaml(dir: &Path, stem: &str, img: &MapImage) -> io::Result<()> 
 fn write_yaml(dir: &Path, stem: &str, image_name: String, img: &MapImage) -> io::Result<()> {
     let meta = yaml::MapMeta {
         image: Some(image_name),
+        image_line: 0,
         resolution: img.resolution,
         origin: img.origin,
         negate: img.negate,
@@ -388,7 +389,12 @@ pub fn read_map(path: &Path) -> Result<MapImage, MapError> {
             Some(dir) if Path::new(&image).is_relative() => dir.join(&image),
             _ => PathBuf::from(&image),
         };
-        let image_bytes = read_bytes(&image_path)?;
+        // A missing or unreadable image is the YAML's `image:` line's fault.
+        let image_bytes = std::fs::read(&image_path).map_err(|e| MapError::Parse {
+            path: path.display().to_string(),
+            line: meta.image_line,
+            message: format!("image {}: {e}", image_path.display()),
+        })?;
         return Ok(assemble(
             meta,
             decode_image_bytes(&image_bytes, &image_path)?,

@@ -131,6 +131,7 @@ pub fn write_pgm_yaml_rows(
     })?;
     let meta = yaml::MapMeta {
         image: Some(image_name),
+        image_line: 0,
         resolution: frame.resolution,
         origin: frame.origin(),
         negate: false,

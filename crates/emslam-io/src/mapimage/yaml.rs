@@ -8,6 +8,8 @@ use super::MapError;
 pub(super) struct MapMeta {
     /// The `image:` value as written (relative to the YAML's directory unless absolute).
     pub image: Option<String>,
+    /// The line of `image:` (0 without one).
+    pub image_line: usize,
     pub resolution: f64,
     pub origin: [f64; 3],
     pub negate: bool,
@@ -92,7 +94,7 @@ pub(super) fn parse(text: &str, path: &str) -> Result<MapMeta, MapError> {
                 if v.is_empty() {
                     return Err(err("image: empty file name".into()));
                 }
-                if image.replace(v).is_some() {
+                if image.replace((v, line)).is_some() {
                     return Err(duplicate());
                 }
             }
@@ -151,7 +153,7 @@ pub(super) fn parse(text: &str, path: &str) -> Result<MapMeta, MapError> {
                 } else {
                     &mut free
                 };
-                if slot.replace(t).is_some() {
+                if slot.replace((t, line)).is_some() {
                     return Err(duplicate());
                 }
             }
@@ -181,18 +183,21 @@ pub(super) fn parse(text: &str, path: &str) -> Result<MapMeta, MapError> {
         path: path.to_string(),
         message: format!("missing key {key}"),
     };
-    let occupied_thresh = occupied.unwrap_or(super::DEFAULT_OCCUPIED_THRESH);
-    let free_thresh = free.unwrap_or(super::DEFAULT_FREE_THRESH);
+    let (occupied_thresh, occupied_line) = occupied.unwrap_or((super::DEFAULT_OCCUPIED_THRESH, 0));
+    let (free_thresh, free_line) = free.unwrap_or((super::DEFAULT_FREE_THRESH, 0));
     if free_thresh > occupied_thresh {
-        return Err(MapError::Format {
+        // At the later of the two keys (the one that made them cross).
+        return Err(MapError::Parse {
             path: path.to_string(),
+            line: occupied_line.max(free_line),
             message: format!(
                 "free_thresh {free_thresh} is above occupied_thresh {occupied_thresh}"
             ),
         });
     }
     Ok(MapMeta {
-        image,
+        image_line: image.as_ref().map_or(0, |(_, l)| *l),
+        image: image.map(|(i, _)| i),
         resolution: resolution.ok_or_else(|| missing("resolution"))?,
         origin: origin.ok_or_else(|| missing("origin"))?,
         negate: negate.unwrap_or(false),
@@ -249,6 +254,7 @@ mod tests {
     fn render_then_parse_is_exact() {
         let m = MapMeta {
             image: Some("we \"quote\" #this.pgm".into()),
+            image_line: 1,
             resolution: 0.1 + 0.2,
             origin: [-1.0 / 3.0, 12.0, 0.0],
             negate: true,

@@ -154,10 +154,12 @@ fn malformed_maps_name_the_file() {
         t.contains("huge.pgm: PGM size 200000 x 200000 is outside"),
         "{t}"
     );
-    // Missing image.
+    // Missing image: the YAML's `image:` line is where the fault is.
     let (e, t) = error_text(&yaml_for("lost", "nowhere.pgm", ""));
     assert!(
-        matches!(e, MapError::Io { .. }) && t.contains("nowhere.pgm"),
+        matches!(e, MapError::Parse { line: 1, .. })
+            && t.contains("lost.yaml:1: image ")
+            && t.contains("nowhere.pgm"),
         "{t}"
     );
     // Bare image without YAML.

@@ -16,8 +16,11 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 
 use emslam_core::Pose2;
+use emslam_core::cancel::Cancel;
 use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
-use emslam_explore::{Decision, Exploration, ExploreConfig, Policy, Setup, explore};
+use emslam_explore::{
+    Decision, Exploration, ExploreConfig, Policy, Setup, Termination, explore_until,
+};
 use emslam_io::mapimage;
 use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_sim::{Scenario, World};
@@ -59,7 +62,12 @@ decisions.csv (every candidate of every decision: kind, target, path length, EMI
 joint-entropy gain, both utilities, chosen), paths.csv (how each chosen path ended),
 coverage.csv (observed area against distance), decisions/decision_NNN.png (Fig. 9:
 the map with numbered targets, both utilities, predicted expected maps of the best
-targets) and summary.json (distance, map error, trajectory error, loop closures).")]
+targets) and summary.json (distance, map error, trajectory error, loop closures).
+
+Ctrl-C (SIGINT) or SIGTERM stops the exploration at the next simulated scan or decision and
+writes the outputs of the run so far, with \"interrupted\": true and the last scan in
+summary.json; the exit status is then 130 (SIGINT) or 143 (SIGTERM). A second Ctrl-C quits at
+once.")]
 pub struct ExploreArgs {
     /// A built-in world (its scenario gives the start, laser, odometry and robot)
     /// or a scenario TOML file.
@@ -178,7 +186,11 @@ pub fn setup<'a>(
 
 /// Runs one exploration and scores it; with `pictures`, writes a picture per
 /// decision there.
-pub fn run_scored(mut setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Result<Scored> {
+pub fn run_scored(
+    mut setup: Setup<'_>,
+    pictures: Option<&Path>,
+    cancel: &Cancel,
+) -> anyhow::Result<Scored> {
     let started = Instant::now();
     setup.keep_maps = if pictures.is_some() { 2 } else { 0 };
     let mut observer =
@@ -190,7 +202,7 @@ pub fn run_scored(mut setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Resu
             }
             Ok(())
         };
-    let exploration = explore(&setup, &mut observer)?;
+    let exploration = explore_until(&setup, cancel, &mut observer)?;
     score(setup.world, setup.start, exploration, started)
 }
 
@@ -364,6 +376,8 @@ pub fn summary_json(args: &ExploreArgs, s: &Scored) -> serde_json::Value {
         "particles": args.particles,
         "resolution_m": args.resolution,
         "termination": e.termination,
+        "interrupted": e.termination == Termination::Interrupted,
+        "last_scan": e.steps.len().checked_sub(1),
         "distance_m": e.distance_m(),
         "time_s": e.steps.last().map_or(0.0, |st| st.timestamp),
         "scans": e.steps.len(),
@@ -383,8 +397,8 @@ pub fn summary_json(args: &ExploreArgs, s: &Scored) -> serde_json::Value {
     })
 }
 
-/// Runs `emslam explore`.
-pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
+/// Runs `emslam explore`; `cancel` stops it (see the command's help).
+pub fn run(args: ExploreArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let config = explore_config(&args)?;
     let filter = filter_config(args.particles, args.resolution, args.seed)?;
@@ -410,8 +424,19 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
             args.seed,
         ),
         pictures.as_deref(),
+        cancel,
     )?;
     write_outputs(&args.out, &args, &scored)?;
+    if let (Termination::Interrupted, Err(c)) = (scored.exploration.termination, cancel.check()) {
+        eprintln!(
+            "{}: exploration stopped after {} decisions and {:.1} m; outputs of the run so far in {} (\"interrupted\": true in summary.json)",
+            crate::interrupt::signal_name(c),
+            scored.exploration.decisions.len(),
+            scored.exploration.distance_m(),
+            args.out.display()
+        );
+        return Ok(crate::interrupt::exit_code(c));
+    }
     if !args.quiet {
         let e = &scored.exploration;
         println!(

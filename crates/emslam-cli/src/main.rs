@@ -75,8 +75,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
         Command::Info(args) => info::run(args),
-        Command::Explore(args) => explore::run(args),
-        Command::Figure(args) => figure::run(args),
+        Command::Explore(args) => explore::run(args, &cancel),
+        Command::Figure(args) => figure::run(args, &cancel),
     }
 }
 

@@ -86,6 +86,7 @@ fn skip_bad_lines_counts_them() {
     assert_eq!(
         listing(&out),
         [
+            "expected_map.pgm",
             "expected_map.png",
             "expected_map.yaml",
             "map.pgm",

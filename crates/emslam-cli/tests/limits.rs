@@ -162,3 +162,76 @@ fn ctrl_c_stops_mapping_and_writes_what_was_mapped() {
         assert_eq!(poses.lines().count() as u64, processed);
     }
 }
+
+/// Runs `args`, sends `kill -INT` after `after`, and returns the status, the
+/// seconds from the signal to the exit, and stderr.
+fn interrupt_after(args: &[&str], after: Duration) -> (Option<i32>, f64, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_emslam"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(after);
+    let sent = Instant::now();
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let status = child.wait().unwrap();
+    let latency = sent.elapsed().as_secs_f64();
+    let mut text = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut text).unwrap();
+    (status.code(), latency, text)
+}
+
+#[test]
+fn ctrl_c_stops_a_figure_and_leaves_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("fig");
+    let (status, latency, e) = interrupt_after(
+        &[
+            "figure",
+            "loop",
+            "--runs",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_secs(3),
+    );
+    println!("figure: exited {latency:.2} s after the signal");
+    assert_eq!(status, Some(130), "{e}");
+    assert!(latency < 10.0, "{latency} s");
+    assert!(e.contains("nothing was written"), "{e}");
+    assert!(!out.exists(), "{:?}", listing(&out));
+}
+
+#[test]
+fn ctrl_c_stops_an_exploration_and_writes_what_was_explored() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("explore");
+    let (status, latency, e) = interrupt_after(
+        &[
+            "explore",
+            "--no-pictures",
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_secs(4),
+    );
+    println!("explore: exited {latency:.2} s after the signal");
+    assert_eq!(status, Some(130), "{e}");
+    assert!(latency < 10.0, "{latency} s");
+    let s = summary(&out);
+    assert_eq!(s["interrupted"], true, "{s}");
+    assert_eq!(s["termination"], "interrupted");
+    assert!(s["last_scan"].as_u64().is_some());
+    for f in ["map.pgm", "map.png", "trajectory.txt", "summary.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+}

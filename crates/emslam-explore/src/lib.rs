@@ -48,7 +48,7 @@ pub mod targets;
 
 pub use config::{ExploreConfig, Policy};
 pub use decide::{Decision, DecisionContext, Evaluated, decide};
-pub use run::{Exploration, Setup, Termination, explore};
+pub use run::{Exploration, Setup, Termination, explore, explore_until};
 pub use targets::{Candidate, TargetKind};
 
 /// Errors of an exploration.

@@ -28,6 +28,7 @@
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+use emslam_core::cancel::Cancel;
 use emslam_core::{OdometryNoise, Pose2};
 use emslam_sim::{
     LaserConfig, OdometrySimulator, Path, PathFollower, RobotConfig, SimStep, SimulatedRun, World,
@@ -98,6 +99,8 @@ pub enum Termination {
     Decisions,
     /// Several paths in a row ended without moving the robot.
     Stalled,
+    /// Stopped from outside ([`explore_until`]'s cancellation flag).
+    Interrupted,
 }
 
 /// One executed decision.
@@ -203,6 +206,7 @@ struct Rig<'a> {
     bumps: Vec<(Pose2, f64)>,
     /// EMMI after each filter update of the current loop-closing path.
     emmi_trace: Vec<f64>,
+    cancel: &'a Cancel,
 }
 
 impl Rig<'_> {
@@ -238,7 +242,9 @@ impl Rig<'_> {
 
     fn over_budget(&self) -> Option<Termination> {
         let b = &self.setup.explore.budget;
-        if self.distance_m >= b.max_distance_m {
+        if self.cancel.is_cancelled() {
+            Some(Termination::Interrupted)
+        } else if self.distance_m >= b.max_distance_m {
             Some(Termination::Distance)
         } else if self.time_s >= b.max_time_s {
             Some(Termination::Time)
@@ -351,6 +357,17 @@ pub fn explore(
     setup: &Setup<'_>,
     on_decision: &mut dyn FnMut(&Decision, &emslam_slam::Rbpf) -> Result<(), ExploreError>,
 ) -> Result<Exploration, ExploreError> {
+    explore_until(setup, &Cancel::new(), on_decision)
+}
+
+/// [`explore`] that also stops, with [`Termination::Interrupted`] and everything
+/// done so far, once `cancel` is set (checked at every simulated scan and before
+/// every decision).
+pub fn explore_until(
+    setup: &Setup<'_>,
+    cancel: &Cancel,
+    on_decision: &mut dyn FnMut(&Decision, &emslam_slam::Rbpf) -> Result<(), ExploreError>,
+) -> Result<Exploration, ExploreError> {
     setup.explore.validate()?;
     setup
         .robot
@@ -380,6 +397,7 @@ pub fn explore(
         time_s: 0.0,
         bumps: Vec::new(),
         emmi_trace: Vec::new(),
+        cancel,
     };
     rig.record();
 

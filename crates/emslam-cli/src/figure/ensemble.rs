@@ -14,6 +14,7 @@
 //! (rayon) with their results collected in seed order, so the outputs do not depend
 //! on the number of threads.
 
+use emslam_core::cancel::Cancel;
 use std::path::Path;
 use std::time::Instant;
 
@@ -67,6 +68,8 @@ pub struct EnsembleSpec {
     pub snapshots: bool,
     /// Also measure the local EMMI ([`local_emmi`]) at every update.
     pub local_emmi: bool,
+    /// Stops every realization at its next scan.
+    pub cancel: Cancel,
 }
 
 /// One measured filter update.
@@ -226,12 +229,11 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
                 (spec.snapshots && r == 0).then(|| snapshot_moments(&closures_m, total_m));
             realize(
                 seed,
-                &spec.filter,
+                spec,
                 &inputs,
                 Some(&truth),
                 moments.as_deref(),
                 region,
-                spec.local_emmi,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -296,12 +298,11 @@ pub fn on_log(
                 (spec.snapshots && r == 0).then(|| snapshot_moments(&closures_m, total_m));
             realize(
                 spec.seed + r as u64,
-                &spec.filter,
+                spec,
                 &inputs,
                 None,
                 moments.as_deref(),
                 JointMapRegion::AllocatedTiles,
-                spec.local_emmi,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -361,13 +362,13 @@ fn snapshot_moments(closures_m: &[f64], total_m: f64) -> Vec<(String, f64)> {
 /// One realization: the filter over `inputs` with measures at every update.
 fn realize(
     seed: u64,
-    filter: &RbpfConfig,
+    spec: &EnsembleSpec,
     inputs: &[Input],
     truth: Option<&[Stamped]>,
     moments: Option<&[(String, f64)]>,
     joint_map_region: JointMapRegion,
-    with_local: bool,
 ) -> anyhow::Result<Realization> {
+    let (filter, with_local, cancel) = (&spec.filter, spec.local_emmi, &spec.cancel);
     let started = Instant::now();
     let config = RbpfConfig {
         seed,
@@ -383,6 +384,7 @@ fn realize(
     let mut snapshots = Vec::new();
     let mut next_moment = 0;
     for (scan, input) in inputs.iter().enumerate() {
+        cancel.check()?;
         let report = session.process(input.odom_from_robot, input.robot_from_laser, &input.scan);
         let Some(update) = report.update else {
             continue;

@@ -8,6 +8,7 @@
 //! a perfect map of the world observes ([`crate::mapscore::rasterise_world`]).
 
 use anyhow::Context;
+use emslam_core::cancel::Cancel;
 
 use emslam_core::evaluation::MeanStd;
 use emslam_explore::{ExploreConfig, Policy};
@@ -40,7 +41,11 @@ pub struct RunRow {
 }
 
 /// Runs every policy for `runs` seeds from `first_seed`.
-pub fn compute(first_seed: u64, runs: usize) -> anyhow::Result<(Vec<RunRow>, f64)> {
+pub fn compute(
+    first_seed: u64,
+    runs: usize,
+    cancel: &Cancel,
+) -> anyhow::Result<(Vec<RunRow>, f64)> {
     anyhow::ensure!(
         (1..=1000).contains(&runs),
         "runs must be in 1..=1000, got {runs}"
@@ -68,6 +73,7 @@ pub fn compute(first_seed: u64, runs: usize) -> anyhow::Result<(Vec<RunRow>, f64
             let scored = run_scored(
                 setup(&world, start, &scenario, filter, &config, policy, seed),
                 None,
+                cancel,
             )
             .with_context(|| format!("{} policy, seed {seed}", policy.name()))?;
             let coverage = scored
@@ -104,9 +110,15 @@ fn coverage_at(c: &[(f64, f64)], d: f64) -> f64 {
 }
 
 /// Runs the figure with `runs` seeds (default [`DEFAULT_RUNS`]).
-pub fn run(out: &Output, seed: u64, runs: Option<usize>) -> anyhow::Result<String> {
+pub fn run(
+    out: &Output,
+    seed: u64,
+    runs: Option<usize>,
+    cancel: &Cancel,
+) -> anyhow::Result<String> {
     let runs = runs.unwrap_or(DEFAULT_RUNS);
-    let (rows, world_area) = compute(seed, runs)?;
+    let (rows, world_area) = compute(seed, runs, cancel)?;
+    cancel.check()?;
     let mut csv = Vec::new();
     for r in &rows {
         let s = &r.scored;

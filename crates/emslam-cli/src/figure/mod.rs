@@ -15,6 +15,7 @@ mod loops;
 pub mod plot;
 mod resolution;
 
+use emslam_core::cancel::Cancel;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -120,10 +121,30 @@ fn check_flags(args: &FigureArgs) -> anyhow::Result<()> {
 }
 
 /// Runs `emslam figure`.
-pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
+pub fn run(args: FigureArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     check_flags(&args)?;
+    let created = !args.out.exists();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    match draw(&args, cancel) {
+        Err(_) if cancel.is_cancelled() => {
+            // A figure of part of its realizations is not the figure: leave nothing.
+            if created {
+                let _ = std::fs::remove_dir(&args.out);
+            }
+            let c = cancel.check().expect_err("cancelled");
+            eprintln!(
+                "{}: stopped; the figure needs all its runs, so nothing was written",
+                crate::interrupt::signal_name(c)
+            );
+            Ok(crate::interrupt::exit_code(c))
+        }
+        other => other,
+    }
+}
+
+/// Computes and writes the figure `args` names.
+fn draw(args: &FigureArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     let out = Output {
         dir: &args.out,
         stem: args.name.stem(),
@@ -135,7 +156,7 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
         FigureName::Alignment => alignment::run(&out, args.seed)?,
         FigureName::Loop | FigureName::Detection => {
             let started = std::time::Instant::now();
-            let ensemble = ensemble_of(&args)?;
+            let ensemble = ensemble_of(args, cancel)?;
             let seconds = started.elapsed().as_secs_f64();
             if args.name == FigureName::Loop {
                 loops::run(&out, &ensemble, seconds)?
@@ -143,7 +164,7 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
                 detection::run(&out, &ensemble, seconds)?
             }
         }
-        FigureName::Exploration => exploration::run(&out, args.seed, args.runs)?,
+        FigureName::Exploration => exploration::run(&out, args.seed, args.runs, cancel)?,
     };
     println!("{summary}");
     println!(
@@ -155,7 +176,7 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// The realizations `loop` and `detection` are computed from.
-fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
+fn ensemble_of(args: &FigureArgs, cancel: &Cancel) -> anyhow::Result<ensemble::Ensemble> {
     let mut filter = crate::util::load_config(args.config.as_deref())?;
     if let Some(n) = args.particles {
         filter.particles = n;
@@ -171,6 +192,7 @@ fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
         duration_s: args.duration,
         snapshots: args.name == FigureName::Loop,
         local_emmi: args.name == FigureName::Detection,
+        cancel: cancel.clone(),
     };
     match &args.log {
         Some(log) => ensemble::on_log(&spec, log, args.relations.as_deref()),

@@ -114,23 +114,7 @@ fn signalled(signal: &str, out: &Path) -> (Option<i32>, f64, String) {
     // Metrics at every update make the run slow enough to be caught in the middle.
     args.retain(|a| *a != "0" && *a != "--metrics-every");
     args.extend(["--particles", "60"]);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_emslam"))
-        .args(&args)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(2500));
-    let sent = Instant::now();
-    let ok = Command::new("kill")
-        .args([signal, &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(ok.success());
-    let status = child.wait().unwrap();
-    let latency = sent.elapsed().as_secs_f64();
-    let mut text = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut text).unwrap();
-    (status.code(), latency, text)
+    signal_after(&args, signal, Duration::from_millis(2500))
 }
 
 #[test]
@@ -163,9 +147,9 @@ fn ctrl_c_stops_mapping_and_writes_what_was_mapped() {
     }
 }
 
-/// Runs `args`, sends `kill -INT` after `after`, and returns the status, the
+/// Runs `args`, sends `kill SIGNAL` after `after`, and returns the status, the
 /// seconds from the signal to the exit, and stderr.
-fn interrupt_after(args: &[&str], after: Duration) -> (Option<i32>, f64, String) {
+fn signal_after(args: &[&str], signal: &str, after: Duration) -> (Option<i32>, f64, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_emslam"))
         .args(args)
         .stdout(Stdio::null())
@@ -176,7 +160,7 @@ fn interrupt_after(args: &[&str], after: Duration) -> (Option<i32>, f64, String)
     let sent = Instant::now();
     assert!(
         Command::new("kill")
-            .args(["-INT", &child.id().to_string()])
+            .args([signal, &child.id().to_string()])
             .status()
             .unwrap()
             .success()
@@ -192,7 +176,7 @@ fn interrupt_after(args: &[&str], after: Duration) -> (Option<i32>, f64, String)
 fn ctrl_c_stops_a_figure_and_leaves_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("fig");
-    let (status, latency, e) = interrupt_after(
+    let (status, latency, e) = signal_after(
         &[
             "figure",
             "loop",
@@ -201,6 +185,7 @@ fn ctrl_c_stops_a_figure_and_leaves_nothing() {
             "--out",
             out.to_str().unwrap(),
         ],
+        "-INT",
         Duration::from_secs(3),
     );
     println!("figure: exited {latency:.2} s after the signal");
@@ -214,7 +199,7 @@ fn ctrl_c_stops_a_figure_and_leaves_nothing() {
 fn ctrl_c_stops_an_exploration_and_writes_what_was_explored() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("explore");
-    let (status, latency, e) = interrupt_after(
+    let (status, latency, e) = signal_after(
         &[
             "explore",
             "--no-pictures",
@@ -222,6 +207,7 @@ fn ctrl_c_stops_an_exploration_and_writes_what_was_explored() {
             "--out",
             out.to_str().unwrap(),
         ],
+        "-INT",
         Duration::from_secs(4),
     );
     println!("explore: exited {latency:.2} s after the signal");

@@ -225,17 +225,7 @@ impl OccupancyGrid {
 
     /// The rectangle of cells that were observed (log-odds ≠ 0), if any.
     pub fn known_bounds(&self) -> Option<CellRect> {
-        let mut rect: Option<CellRect> = None;
-        for (t, tile) in self.tiles() {
-            for (o, &v) in tile.cells().iter().enumerate() {
-                if v != 0 {
-                    let c = t.cell(o);
-                    let r = CellRect { min: c, max: c };
-                    rect = Some(rect.map_or(r, |q| q.union(&r)));
-                }
-            }
-        }
-        rect
+        known_bounds_of(self.tiles())
     }
 
     /// The rectangle covered by allocated tiles, if any (cheaper than
@@ -260,6 +250,23 @@ impl OccupancyGrid {
     pub fn tile_bytes(&self) -> usize {
         self.allocated_tiles() * std::mem::size_of::<Tile>()
     }
+}
+
+/// The rectangle of the observed cells (log-odds ≠ 0) of `tiles`, if any.
+pub fn known_bounds_of<'a>(
+    tiles: impl IntoIterator<Item = (TileIndex, &'a Arc<Tile>)>,
+) -> Option<CellRect> {
+    let mut rect: Option<CellRect> = None;
+    for (t, tile) in tiles {
+        for (o, &v) in tile.cells().iter().enumerate() {
+            if v != 0 {
+                let c = t.cell(o);
+                let r = CellRect { min: c, max: c };
+                rect = Some(rect.map_or(r, |q| q.union(&r)));
+            }
+        }
+    }
+    rect
 }
 
 #[cfg(test)]

@@ -555,22 +555,12 @@ pub fn write_grid_files(
 /// read once.
 fn union_of_known_bounds(grids: &[&OccupancyGrid]) -> Option<CellRect> {
     let mut seen = std::collections::HashSet::new();
-    let mut rect: Option<CellRect> = None;
-    for g in grids {
-        for (t, tile) in g.tiles() {
-            if !seen.insert(std::sync::Arc::as_ptr(tile)) {
-                continue;
-            }
-            for (o, &v) in tile.cells().iter().enumerate() {
-                if v != 0 {
-                    let c = t.cell(o);
-                    let r = CellRect { min: c, max: c };
-                    rect = Some(rect.map_or(r, |q| q.union(&r)));
-                }
-            }
-        }
-    }
-    rect
+    emslam_core::grid::known_bounds_of(
+        grids
+            .iter()
+            .flat_map(|g| g.tiles())
+            .filter(|(_, tile)| seen.insert(std::sync::Arc::as_ptr(tile))),
+    )
 }
 
 /// Writes the expected map of `grids` weighted by `weights` as `dir/stem.pgm` +

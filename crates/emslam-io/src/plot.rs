@@ -225,38 +225,48 @@ pub fn write_png(path: &Path, plot: &StepPlot<'_>) -> io::Result<()> {
 }
 
 /// The scale bar of a map picture: a white box with a black bar `bar_px` pixels
-/// long and its `label` (e.g. "10 m") beside it, as RGB bytes of
+/// long and its `label` (e.g. "10 m") beside it, drawn `scale` times the size of
+/// 16 px text (so it stays readable on a large picture), as RGB bytes of
 /// `(width, height, pixels)`, for the row-by-row map renderer to paste in.
-pub(crate) fn scale_bar_patch(bar_px: u32, label: &str) -> io::Result<(u32, u32, Vec<u8>)> {
+pub(crate) fn scale_bar_patch(
+    bar_px: u32,
+    label: &str,
+    scale: u32,
+) -> io::Result<(u32, u32, Vec<u8>)> {
     if !font_ready() {
         return Err(plot_error("the shipped font does not load"));
     }
-    let text_px = 16 * label.chars().count() as u32 / 2 + 24;
-    let (w, h) = (bar_px + text_px + 24, 34u32);
+    let k = scale.max(1);
+    let text_px = k * (8 * label.chars().count() as u32 + 24);
+    let (w, h) = (bar_px + text_px + 14 * k, 34 * k);
     let mut buffer = vec![255u8; w as usize * h as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_error)?;
-        let (x0, y0) = (10i32, 12i32);
+        let k = k as i32;
+        let (x0, y0) = (10 * k, 12 * k);
         let x1 = x0 + bar_px as i32;
-        root.draw(&Rectangle::new([(x0, y0), (x1, y0 + 8)], BLACK.filled()))
-            .map_err(plot_error)?;
+        root.draw(&Rectangle::new(
+            [(x0, y0), (x1, y0 + 8 * k)],
+            BLACK.filled(),
+        ))
+        .map_err(plot_error)?;
         for x in [x0, x1] {
             root.draw(&Rectangle::new(
-                [(x, y0 - 5), (x + 1, y0 + 12)],
+                [(x, y0 - 5 * k), (x + k, y0 + 12 * k)],
                 BLACK.filled(),
             ))
             .map_err(plot_error)?;
         }
         root.draw(&Text::new(
             label.to_string(),
-            (x1 + 10, y0 - 4),
-            (FONT, 16).into_font().color(&BLACK),
+            (x1 + 10 * k, y0 - 4 * k),
+            (FONT, 16.0 * f64::from(k)).into_font().color(&BLACK),
         ))
         .map_err(plot_error)?;
         root.draw(&Rectangle::new(
             [(0, 0), (w as i32 - 1, h as i32 - 1)],
-            RGBColor(120, 120, 120).stroke_width(1),
+            RGBColor(120, 120, 120).stroke_width(k as u32),
         ))
         .map_err(plot_error)?;
         root.present().map_err(plot_error)?;

@@ -270,11 +270,17 @@ pub fn write_picture(
         let length_m = scale_bar_metres(out_w as f64 * metres_per_pixel);
         let bar_px = (length_m / metres_per_pixel).round() as u32;
         if bar_px >= 4
-            && let Ok((pw, ph, rgb)) = crate::plot::scale_bar_patch(bar_px, &metres_label(length_m))
+            && let Ok((pw, ph, rgb)) = crate::plot::scale_bar_patch(
+                bar_px,
+                &metres_label(length_m),
+                // Text 16 px tall up to 1 500 px pictures, proportionally larger beyond.
+                (out_w.max(out_h) / 1500).max(1) as u32,
+            )
         {
             let (pw, ph) = (pw as usize, ph as usize);
-            if pw + 8 <= out_w && ph + 8 <= out_h {
-                bar = Some((8, out_h - ph - 8, pw, ph, rgb));
+            let gap = 8 * (ph / 34).max(1);
+            if pw + gap <= out_w && ph + gap <= out_h {
+                bar = Some((gap, out_h - ph - gap, pw, ph, rgb));
                 scale_bar_m = length_m;
             }
         }

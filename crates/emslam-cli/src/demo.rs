@@ -18,7 +18,7 @@ use clap::Args;
 use emslam_core::Pose2;
 use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
 use emslam_io::carmen::{LaserLog, ReadOptions, read_log};
-use emslam_io::mapimage::{self, MapImage};
+use emslam_io::mapimage;
 use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_sim::{Scenario, simulate_in};
 use emslam_slam::{MappingSession, RbpfConfig};
@@ -78,23 +78,38 @@ pub fn map_log(log: &LaserLog, config: RbpfConfig, quiet: bool) -> anyhow::Resul
     Ok(session)
 }
 
-/// The map files `emslam map` writes (map.pgm/.yaml, map.png with the path, and
-/// trajectory.txt), with the true path drawn under the estimate.
+/// The map files `emslam map` writes (map.pgm/.yaml, the map.png picture with the
+/// path and a scale bar, and trajectory.txt), with the true path drawn under the
+/// estimate.
 fn write_maps(
     out: &Path,
-    image: &MapImage,
+    grid: &emslam_core::OccupancyGrid,
     estimate: &[Stamped],
     truth: &[Stamped],
 ) -> anyhow::Result<()> {
-    mapimage::write_pgm_yaml(out, "map", image)
-        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
-    let mut rgb = mapimage::rgb_from_image(image);
     let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
-    mapimage::draw_polyline(&mut rgb, image, &xy(truth), [40, 170, 40]);
-    mapimage::draw_polyline(&mut rgb, image, &xy(estimate), [220, 30, 30]);
-    let png = out.join("map.png");
-    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
-        .with_context(|| format!("cannot write {}", png.display()))?;
+    let (truth_xy, estimate_xy) = (xy(truth), xy(estimate));
+    let lines = [
+        mapimage::Polyline {
+            points_in_world: &truth_xy,
+            color: [40, 170, 40],
+        },
+        mapimage::Polyline {
+            points_in_world: &estimate_xy,
+            color: [220, 30, 30],
+        },
+    ];
+    let frame = mapimage::grid_frame(grid, 10).context("the best particle's map is empty")?;
+    let picture = mapimage::Picture {
+        lines: &lines,
+        ..mapimage::Picture::default()
+    };
+    mapimage::write_grid_files(out, "map", grid, &frame, &picture).with_context(|| {
+        format!(
+            "cannot write map.pgm / map.yaml / map.png in {}",
+            out.display()
+        )
+    })?;
     let traj = out.join("trajectory.txt");
     emslam_io::write_atomically(&traj, |w| write_trajectory(w, estimate))
         .with_context(|| format!("cannot write {}", traj.display()))
@@ -261,7 +276,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<ExitCode> {
         .context("the log produced no filter update")?;
     let image =
         mapimage::image_from_grid(&best.grid, 10).context("the best particle's map is empty")?;
-    write_maps(&args.out, &image, &estimate, &truth)?;
+    write_maps(&args.out, &best.grid, &estimate, &truth)?;
     let map = score_with(
         &image,
         &world,

@@ -274,24 +274,35 @@ fn write_outputs(out: &Path, args: &ExploreArgs, s: &Scored) -> anyhow::Result<(
     let e = &s.exploration;
     let filter = e.session.filter();
     let best = filter.best().context("no particle")?;
-    let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
-    mapimage::write_pgm_yaml(out, "map", &image)
-        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
     let (estimate, truth) = trajectories(e);
-    let mut rgb = mapimage::rgb_from_image(&image);
     let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
-    mapimage::draw_polyline(&mut rgb, &image, &xy(&truth), [40, 170, 40]);
-    mapimage::draw_polyline(&mut rgb, &image, &xy(&estimate), [220, 30, 30]);
-    let png = out.join("map.png");
-    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
-        .with_context(|| format!("cannot write {}", png.display()))?;
+    let (truth_xy, estimate_xy) = (xy(&truth), xy(&estimate));
+    let lines = [
+        mapimage::Polyline {
+            points_in_world: &truth_xy,
+            color: [40, 170, 40],
+        },
+        mapimage::Polyline {
+            points_in_world: &estimate_xy,
+            color: [220, 30, 30],
+        },
+    ];
+    let frame = mapimage::grid_frame(&best.grid, 10).context("the map is empty")?;
+    let picture = mapimage::Picture {
+        lines: &lines,
+        ..mapimage::Picture::default()
+    };
+    mapimage::write_grid_files(out, "map", &best.grid, &frame, &picture).with_context(|| {
+        format!(
+            "cannot write map.pgm / map.yaml / map.png in {}",
+            out.display()
+        )
+    })?;
     let (_, em) = measure_with_map(filter, &UncertaintyConfig::default())
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    if let Some(em_image) = mapimage::image_from_expected_map(&em, 10) {
-        let p = out.join("expected_map.png");
-        mapimage::write_png_gray(&p, em_image.width, em_image.height, &em_image.pixels)
-            .with_context(|| format!("cannot write {}", p.display()))?;
-    }
+    let p = out.join("expected_map.png");
+    mapimage::write_expected_map_picture(&p, &em, 10, &mapimage::Picture::default())
+        .with_context(|| format!("cannot write {}", p.display()))?;
     for (name, v) in [("trajectory.txt", &estimate), ("truth.txt", &truth)] {
         let p = out.join(name);
         emslam_io::write_atomically(&p, |w| write_trajectory(w, v))

@@ -1,6 +1,7 @@
 //! The uncertainty measures of `emslam map`: after every due filter update, the
 //! measures of [`emslam_slam::uncertainty`] as one row; at the end `metrics.csv`,
-//! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and `expected_map.png`; on
+//! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and the expected map
+//! (`expected_map.pgm`/`.yaml`/`.png`); on
 //! request, expected-map snapshots `em_XXXXX.png` along the way.
 //!
 //! Each row also goes through the loop-closure detectors of
@@ -167,7 +168,8 @@ impl MetricsRecorder {
         }
     }
 
-    /// Writes `expected_map.png` (+ `.yaml`) of the final particles and, when rows
+    /// Writes `expected_map.pgm` + `.yaml` (the data) and `expected_map.png` (the
+    /// picture) of the final particles, streamed, and, when rows
     /// were recorded, `metrics.csv` and `uncertainty.png`; returns the summary's
     /// part about the measures.
     pub fn finish(&self, filter: &Rbpf) -> anyhow::Result<serde_json::Value> {

@@ -329,7 +329,15 @@ pub fn fuzz<T, E: fmt::Display>(
     parse: impl Fn(&Path) -> Result<T, E>,
 ) -> FuzzReport {
     assert!(!seeds.is_empty(), "{parser}: no seeds");
-    let dir = tempfile::tempdir().expect("a temporary folder");
+    // Cases live in memory where the system has a tmpfs: rewriting a file on a disk
+    // file system (ext4's flush on truncate-and-rewrite) costs milliseconds a case.
+    let shm = Path::new("/dev/shm");
+    let dir = if shm.is_dir() {
+        tempfile::tempdir_in(shm)
+    } else {
+        tempfile::tempdir()
+    }
+    .expect("a temporary folder");
     let save_dir = config
         .save_dir
         .clone()
@@ -374,19 +382,25 @@ pub fn fuzz<T, E: fmt::Display>(
     let previous_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     for case in 0..config.cases {
-        let seed = &seeds[rng.random_range(0..seeds.len())];
+        let seed_index = rng.random_range(0..seeds.len());
+        let seed = &seeds[seed_index];
         let mut bytes = seed.bytes.clone();
         for _ in 0..rng.random_range(1..=4) {
             mutate_once(&mut bytes, &splice, &mut rng);
         }
-        let case_dir = dir.path().join(format!("c{}", case % 2));
-        let _ = std::fs::remove_dir_all(&case_dir);
-        std::fs::create_dir_all(&case_dir).expect("a case folder");
-        let mut files = Vec::new();
-        for (name, content) in &seed.companions {
-            let p = case_dir.join(name);
-            std::fs::write(&p, content).expect("a companion file");
-            files.push(p.display().to_string());
+        // One folder per seed, its companions written once: a case rewrites only the
+        // mutated file, and the parser never writes.
+        let case_dir = dir.path().join(format!("s{seed_index}"));
+        let mut files: Vec<String> = seed
+            .companions
+            .iter()
+            .map(|(name, _)| case_dir.join(name).display().to_string())
+            .collect();
+        if !case_dir.exists() {
+            std::fs::create_dir_all(&case_dir).expect("a case folder");
+            for (name, content) in &seed.companions {
+                std::fs::write(case_dir.join(name), content).expect("a companion file");
+            }
         }
         let path = case_dir.join(&seed.name);
         std::fs::write(&path, &bytes).expect("a case file");

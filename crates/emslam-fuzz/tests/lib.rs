@@ -3,9 +3,10 @@
 //! repository's CARMEN corpus), trajectories and maps made from those excerpts by
 //! our own writers, the default configurations and the shipped scenarios.
 //!
-//! The tests here run a quick slice (`EMSLAM_FUZZ_CASES`, default 2 000 cases per
+//! The tests here run a quick slice (`EMSLAM_FUZZ_CASES`, default 10 000 cases per
 //! parser); the long run is the ignored test (100 000 cases per parser):
-//! `cargo test --release -p emslam-fuzz -- --ignored --nocapture`.
+//! `cargo test --release -p emslam-fuzz -- --ignored --nocapture`
+//! (`EMSLAM_FUZZ_ONLY=map,scenario` for some of them).
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -289,9 +290,15 @@ const PARSERS: &[(&str, Parser)] = &[
     ("scenario", scenarios),
 ];
 
+/// Every parser, or those `EMSLAM_FUZZ_ONLY` names (comma-separated).
 fn run_all(cases: usize) {
+    let only = std::env::var("EMSLAM_FUZZ_ONLY").ok();
+    let chosen = |name: &str| {
+        only.as_ref()
+            .is_none_or(|o| o.split(',').any(|n| n == name))
+    };
     let mut dirty = Vec::new();
-    for (name, parser) in PARSERS {
+    for (name, parser) in PARSERS.iter().filter(|(n, _)| chosen(n)) {
         let report = parser(cases);
         println!("{report}");
         if !report.is_clean() {
@@ -307,7 +314,7 @@ fn every_parser_survives_a_quick_slice_of_mutations() {
     let cases = std::env::var("EMSLAM_FUZZ_CASES")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(2000);
+        .unwrap_or(10_000);
     run_all(cases);
 }
 

@@ -1,6 +1,7 @@
 //! `emslam`: the command line. Subcommands only parse arguments into library
 //! configurations, call the libraries and report; no algorithm lives here.
 
+mod bag;
 mod bench;
 mod demo;
 mod eval;
@@ -11,6 +12,7 @@ mod info;
 mod map;
 mod mapscore;
 mod metrics;
+mod record;
 mod simulate;
 mod util;
 
@@ -32,7 +34,7 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Map a CARMEN log (plain, .gz or .bz2) with the particle filter.
+    /// Map a CARMEN log (plain, .gz or .bz2) or a ROS 2 bag with the particle filter.
     Map(map::MapArgs),
     /// Score a trajectory against ground-truth relations (Kümmerle et al. 2009)
     /// or a simulated truth, or a map against a simulated world.

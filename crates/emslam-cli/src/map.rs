@@ -1,5 +1,6 @@
-//! `emslam map`: a CARMEN log in, maps, a trajectory and a summary out, with the
-//! uncertainty measures of every update ([`crate::metrics`]) alongside.
+//! `emslam map`: a CARMEN log or a ROS 2 bag ([`crate::bag`]) in, maps, a trajectory
+//! and a summary out, with the uncertainty measures of every update
+//! ([`crate::metrics`]) alongside.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -21,7 +22,8 @@ use crate::util::{ensure_dir, peak_rss_bytes, write_json};
 /// Arguments of `emslam map`.
 #[derive(Args, Debug)]
 pub struct MapArgs {
-    /// The log: CARMEN text, gzip or bzip2 (detected from the content).
+    /// The log: CARMEN text, gzip or bzip2 (detected from the content), or a ROS 2
+    /// bag (a rosbag2 folder, or one .mcap or .db3 file).
     pub log: PathBuf,
     /// Output directory (created if missing).
     #[arg(long)]
@@ -38,7 +40,8 @@ pub struct MapArgs {
     /// TOML file with `[motion]`, `[matcher]`, `[resampling]`, `[grid]`, `[update]`.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Skip malformed log lines (counted in the summary) instead of failing.
+    /// Skip malformed log lines or bag messages (counted in the summary) instead of
+    /// failing; a truncated MCAP is read up to the damage.
     #[arg(long)]
     pub skip_bad_lines: bool,
     /// No progress bar.
@@ -52,6 +55,10 @@ pub struct MapArgs {
     /// Write the expected map as em_XXXXX.png every K filter updates (0: never).
     #[arg(long, value_name = "K", default_value_t = 0)]
     pub em_snapshots: usize,
+    #[command(flatten)]
+    pub bag: crate::bag::BagArgs,
+    #[command(flatten)]
+    pub record: crate::record::RecordArgs,
 }
 
 /// Builds the filter configuration: defaults, then the file, then the flags.
@@ -83,8 +90,15 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         keep_file_order: true,
         ..ReadOptions::default()
     };
-    let log = read_log(&args.log, &options)?;
+    let (log, bag) = if emslam_io::rosbag::is_bag(&args.log) {
+        let bag = args.bag.read(&args.log, args.skip_bad_lines)?;
+        (bag.log, Some(bag.info))
+    } else {
+        args.bag.refuse_for(&args.log)?;
+        (read_log(&args.log, &options)?, None)
+    };
     ensure_dir(&args.out)?;
+    let mut recording = args.record.start(&log, bag.as_ref())?;
 
     let progress = crate::util::mapping_progress(log.lasers.len(), args.quiet);
     let mut session = MappingSession::new(config.clone())?;
@@ -92,6 +106,9 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
     for (i, laser) in log.lasers.iter().enumerate() {
         let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
         metrics.after_scan(session.filter(), i, laser, &report)?;
+        if let Some(r) = recording.as_mut() {
+            r.after_scan(session.filter(), i, laser, &report, metrics.last_row())?;
+        }
         if i % 64 == 0 {
             progress.set_position(i as u64);
             progress.set_message(format!("{} resamplings", session.stats().resamplings));
@@ -107,6 +124,7 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         .context("the log produced no filter update")?;
     write_outputs(&args.out, &log, &trajectory, &best.grid)?;
     let measures = metrics.finish(session.filter())?;
+    let recorded = recording.map(|r| r.finish(session.filter())).transpose()?;
 
     let stats = session.stats();
     let summary = json!({
@@ -130,9 +148,14 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         "peak_rss_bytes": peak_rss_bytes(),
         "uncertainty": measures,
         "metrics_time_s": measures["metrics_time_s"],
+        "bag": bag.as_ref().map(crate::bag::summary),
+        "record": recorded,
     });
     write_json(&args.out.join("summary.json"), &summary)?;
     if !args.quiet {
+        for w in bag.iter().flat_map(crate::bag::warnings) {
+            eprintln!("warning: {w}");
+        }
         eprintln!(
             "mapped {} scans ({} updates, {} resamplings) in {:.1} s; outputs in {}",
             log.lasers.len(),

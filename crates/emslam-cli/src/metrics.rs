@@ -32,15 +32,15 @@ const MARGIN_CELLS: usize = 10;
 const FINAL_TIMING_RUNS: usize = 5;
 
 /// One row of `metrics.csv`.
-struct Row {
-    update: usize,
+pub(crate) struct Row {
+    pub(crate) update: usize,
     scan: usize,
     timestamp: f64,
-    distance_m: f64,
-    resampled: bool,
-    n_eff_before_resampling: f64,
-    measures: StepMeasures,
-    closures: ClosureFlags,
+    pub(crate) distance_m: f64,
+    pub(crate) resampled: bool,
+    pub(crate) n_eff_before_resampling: f64,
+    pub(crate) measures: StepMeasures,
+    pub(crate) closures: ClosureFlags,
 }
 
 /// Collects the measures during a mapping run and writes them out at the end.
@@ -80,6 +80,11 @@ impl MetricsRecorder {
             snapshot_s: 0.0,
             snapshots_written: 0,
         }
+    }
+
+    /// The latest row (for `--record`).
+    pub(crate) fn last_row(&self) -> Option<&Row> {
+        self.rows.last()
     }
 
     /// Whether any row is recorded.

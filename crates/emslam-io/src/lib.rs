@@ -4,6 +4,10 @@
 //!
 //! - [`carmen`]: streaming reader (plain, gzip or bzip2, detected by magic bytes) and
 //!   writer for CARMEN logs (`FLASER`, `RLASER`, `ROBOTLASER1`, `ODOM`, `TRUEPOS`, `PARAM`);
+//! - [`rosbag`]: ROS 2 bags (rosbag2 folders, `.mcap`, `.db3`) read into the same
+//!   laser log as a CARMEN file, with odometry and mounting from tf;
+//! - [`record`]: what a mapping run did, as an MCAP file that Foxglove replays;
+//! - [`ros`]: the ROS 2 messages and CDR encoding the two share;
 //! - [`relations`]: the ground-truth relations of Kümmerle et al. (2009);
 //! - [`trajectory`]: plain-text `timestamp x y theta` trajectories;
 //! - [`mapimage`]: occupancy grids as map_server PGM + YAML and PNG, expected maps as
@@ -19,7 +23,10 @@ pub mod atomic;
 pub mod carmen;
 pub mod mapimage;
 pub mod plot;
+pub mod record;
 pub mod relations;
+pub mod ros;
+pub mod rosbag;
 pub mod trajectory;
 
 pub use atomic::write_atomically;

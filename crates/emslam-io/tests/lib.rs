@@ -6,3 +6,4 @@ mod carmen;
 mod common;
 mod maps;
 mod real_data;
+mod rosbag;

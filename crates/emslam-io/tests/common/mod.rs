@@ -48,3 +48,12 @@ macro_rules! data_or_skip {
         }
     };
 }
+
+/// A committed synthetic bag of `tests/fixtures/bags` (made by `make_bags.py synthetic`).
+pub fn fixture_bag(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/bags")
+        .join(name)
+}
+
+pub mod bags;

@@ -1,6 +1,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// Bags of real logs written at test time by `rosbags` (shared with emslam-io's tests).
+#[path = "../../emslam-io/tests/common/bags.rs"]
+pub mod bags;
+
 /// The real datasets, from `EMSLAM_DATA` or `../shared/data` beside the repository.
 pub fn data_dir() -> Option<PathBuf> {
     if let Some(d) = std::env::var_os("EMSLAM_DATA") {

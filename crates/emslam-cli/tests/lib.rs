@@ -5,6 +5,7 @@
 #![allow(missing_docs)]
 
 mod bad_input;
+mod bag;
 mod common;
 mod demo;
 mod eval_truth;

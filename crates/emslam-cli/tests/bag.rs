@@ -63,7 +63,11 @@ fn read_recording(path: &Path) -> Recording {
     };
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        let schema = m.channel.schema.as_ref().expect("every channel has a schema");
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
         r.channels.insert(
             m.channel.topic.clone(),
             (
@@ -88,9 +92,21 @@ fn a_bag_maps_end_to_end_and_its_recording_reads_back() {
     map(
         &synthetic("room_mcap"),
         &out,
-        &["--record", record.to_str().unwrap(), "--record-map-period", "2"],
+        &[
+            "--record",
+            record.to_str().unwrap(),
+            "--record-map-period",
+            "2",
+        ],
     );
-    for f in ["map.png", "map.pgm", "map.yaml", "trajectory.txt", "summary.json", "metrics.csv"] {
+    for f in [
+        "map.png",
+        "map.pgm",
+        "map.yaml",
+        "trajectory.txt",
+        "summary.json",
+        "metrics.csv",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing: {:?}", listing(&out));
     }
     // One pose per scan, at the scans' header stamps.
@@ -135,7 +151,10 @@ fn a_bag_maps_end_to_end_and_its_recording_reads_back() {
     assert_eq!(r.counts["/tf"], 41);
     assert_eq!(r.counts["/tf_static"], 1);
     assert_eq!(r.counts["/particles"], updates);
-    assert_eq!(r.counts["/uncertainty"], summary["uncertainty"]["metrics_rows"].as_u64().unwrap());
+    assert_eq!(
+        r.counts["/uncertainty"],
+        summary["uncertainty"]["metrics_rows"].as_u64().unwrap()
+    );
     // 5.7 s of log at one map per 2 s of log time, plus the final one.
     assert!((3..=4).contains(&r.counts["/map"]), "{:?}", r.counts);
     assert_eq!(r.counts["/expected_map"], r.counts["/map"]);
@@ -200,7 +219,10 @@ fn recordings_are_identical_whatever_the_thread_count() {
         assert!(o.status.success(), "{}", stderr(&o));
         files.push(std::fs::read(&record).unwrap());
     }
-    assert!(files[0] == files[1], "the recordings differ between 1 and 2 threads");
+    assert!(
+        files[0] == files[1],
+        "the recordings differ between 1 and 2 threads"
+    );
 }
 
 #[test]
@@ -222,8 +244,15 @@ fn damaged_bags_fail_cleanly_and_write_nothing() {
     ]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("cut.mcap") && err.contains("truncated"), "{err}");
-    assert!(listing(&out).is_empty() && !record.exists(), "{:?}", listing(tmp.path()));
+    assert!(
+        err.contains("cut.mcap") && err.contains("truncated"),
+        "{err}"
+    );
+    assert!(
+        listing(&out).is_empty() && !record.exists(),
+        "{:?}",
+        listing(tmp.path())
+    );
 
     // A missing topic lists what the bag has.
     let o = emslam(&[
@@ -237,7 +266,10 @@ fn damaged_bags_fail_cleanly_and_write_nothing() {
     ]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("no topic `/base_scan`") && err.contains("/chatter"), "{err}");
+    assert!(
+        err.contains("no topic `/base_scan`") && err.contains("/chatter"),
+        "{err}"
+    );
     assert!(listing(&out).is_empty());
 }
 
@@ -246,7 +278,11 @@ fn bag_flags_are_refused_for_carmen_logs() {
     let tmp = tempfile::tempdir().unwrap();
     let log = tmp.path().join("one.clf");
     let ranges = vec!["1.0"; 180].join(" ");
-    std::fs::write(&log, format!("FLASER 180 {ranges} 0 0 0 0 0 0 1.0 host 1.0\n")).unwrap();
+    std::fs::write(
+        &log,
+        format!("FLASER 180 {ranges} 0 0 0 0 0 0 1.0 host 1.0\n"),
+    )
+    .unwrap();
     let out = tmp.path().join("out");
     let o = emslam(&[
         "map",
@@ -259,7 +295,10 @@ fn bag_flags_are_refused_for_carmen_logs() {
     ]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("not a ROS 2 bag") && err.contains("--odom-topic"), "{err}");
+    assert!(
+        err.contains("not a ROS 2 bag") && err.contains("--odom-topic"),
+        "{err}"
+    );
 }
 
 /// The bag of the first 300 scans of fr-clinic maps to the trajectory the CARMEN
@@ -283,7 +322,10 @@ fn a_real_bag_maps_to_the_trajectory_of_its_carmen_log() {
         map(&bags.path().join(storage), &out, &["--metrics-every", "0"]);
         from_bags.push(std::fs::read_to_string(out.join("trajectory.txt")).unwrap());
     }
-    assert_eq!(from_bags[0], from_bags[1], "MCAP and SQLite3 bags map differently");
+    assert_eq!(
+        from_bags[0], from_bags[1],
+        "MCAP and SQLite3 bags map differently"
+    );
 
     let mut carmen = read_log(
         &bags.path().join("log.clf"),

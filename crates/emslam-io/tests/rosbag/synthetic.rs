@@ -240,3 +240,35 @@ fn a_single_storage_file_reads_like_its_folder() {
     let a = read_bag(&file, &BagOptions::default()).unwrap();
     assert_same_scans(&a, &read_default("room_db3"), "room_db3.db3");
 }
+
+#[test]
+fn split_bags_read_every_file_in_order() {
+    // A bag whose metadata lists two storage files (here the same data twice, as
+    // MCAP and as SQLite3): both are read, counts add up, duplicates keep bag order.
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("split");
+    std::fs::create_dir(&bag).unwrap();
+    std::fs::copy(
+        fixture_bag("room_mcap").join("room_mcap.mcap"),
+        bag.join("split_0.mcap"),
+    )
+    .unwrap();
+    std::fs::copy(
+        fixture_bag("room_db3").join("room_db3.db3"),
+        bag.join("split_1.db3"),
+    )
+    .unwrap();
+    std::fs::write(
+        bag.join("metadata.yaml"),
+        "rosbag2_bagfile_information:\n  version: 9\n  relative_file_paths:\n  - split_0.mcap\n  - split_1.db3\n",
+    )
+    .unwrap();
+    let b = read_bag(&bag, &BagOptions::default()).unwrap();
+    assert_eq!(b.info.files.len(), 2);
+    assert_eq!(b.log.lasers.len(), 82);
+    let scan = b.info.topics.iter().find(|t| t.name == "/scan").unwrap();
+    assert_eq!(scan.messages, 82);
+    // Each stamp twice; the first of each pair from the first file.
+    assert_eq!(b.log.lasers[0].timestamp, b.log.lasers[1].timestamp);
+    assert_eq!((b.log.lasers[0].line, b.log.lasers[1].line), (1, 42));
+}

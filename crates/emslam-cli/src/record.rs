@@ -8,7 +8,7 @@
 //! | `/tf_static` | `tf2_msgs/msg/TFMessage` | once: base → laser |
 //! | `/particles` | `geometry_msgs/msg/PoseArray` | every filter update: every particle's pose in `map` |
 //! | `/uncertainty` | `emslam_msgs/msg/Uncertainty` | every measured update (`--metrics-every`): EMI, EMMI, N_eff, particle area, joint and path entropy, closures |
-//! | `/map` | `nav_msgs/msg/OccupancyGrid` | every `--record-map-period` s of log time, and at the end: the best particle's map |
+//! | `/map` | `nav_msgs/msg/OccupancyGrid` | every `--record-map-period` s of log time (default 30), and at the end: the best particle's map |
 //! | `/expected_map` | `nav_msgs/msg/OccupancyGrid` | with `/map`: the expected map |
 //! | `/trajectory` | `nav_msgs/msg/Path` | with `/map`: the best particle's path, one pose per update |
 //!
@@ -38,19 +38,20 @@ use crate::metrics::Row;
 #[derive(Args, Debug)]
 #[command(next_help_heading = "Recording")]
 pub struct RecordArgs {
-    /// Write an MCAP file of the run that Foxglove opens (and `ros2 bag play`
-    /// replays): scans, tf, particles and the measures at every scan or update; the
-    /// map, the expected map and the best trajectory every --record-map-period
-    /// seconds of log time and at the end.
+    /// Write an MCAP file of the run that Foxglove opens (ROS 2 messages in CDR, as
+    /// rosbag2 writes them): scans, tf, particles and the measures at every scan or
+    /// update; the map, the expected map and the best trajectory every
+    /// --record-map-period seconds of log time and at the end.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
     /// Seconds of log time between the maps, expected maps and trajectories of the
-    /// recording (they are large: one map of a 40 m building is ~0.5 MB before
-    /// compression).
+    /// recording. They are its bulk and cost: a 130 m × 95 m map is ~1.3 MB per
+    /// publication compressed (fr-clinic's first 606 s: 29 MB and +22 % run time at
+    /// 30 s, 136 MB at 5 s).
     #[arg(
         long,
         value_name = "SECONDS",
-        default_value_t = 5.0,
+        default_value_t = 30.0,
         requires = "record"
     )]
     pub record_map_period: f64,

@@ -1,5 +1,5 @@
-//! Recordings of a mapping run as MCAP files that Foxglove opens as they are (and
-//! that `ros2 bag play` can replay): every message is a standard ROS 2 type in CDR,
+//! Recordings of a mapping run as MCAP files that Foxglove opens as they are, laid
+//! out as rosbag2 writes MCAP: every message is a standard ROS 2 type in CDR,
 //! with its `ros2msg` definition in the file's schema records, under the `ros2`
 //! profile, stamped on the log's own clock (header stamps and MCAP log times alike).
 //!

@@ -317,6 +317,12 @@ impl CdrWriter {
         }
     }
 
+    /// A primitive of `N` bytes, aligned to `N`.
+    fn put<const N: usize>(&mut self, le_bytes: [u8; N]) {
+        self.align(N);
+        self.bytes.extend_from_slice(&le_bytes);
+    }
+
     /// A `uint8`.
     pub fn u8(&mut self, v: u8) {
         self.bytes.push(v);
@@ -334,32 +340,27 @@ impl CdrWriter {
 
     /// A `uint32`.
     pub fn u32(&mut self, v: u32) {
-        self.align(4);
-        self.bytes.extend_from_slice(&v.to_le_bytes());
+        self.put(v.to_le_bytes());
     }
 
     /// An `int32`.
     pub fn i32(&mut self, v: i32) {
-        self.align(4);
-        self.bytes.extend_from_slice(&v.to_le_bytes());
+        self.put(v.to_le_bytes());
     }
 
     /// A `uint64`.
     pub fn u64(&mut self, v: u64) {
-        self.align(8);
-        self.bytes.extend_from_slice(&v.to_le_bytes());
+        self.put(v.to_le_bytes());
     }
 
     /// A `float32`.
     pub fn f32(&mut self, v: f32) {
-        self.align(4);
-        self.bytes.extend_from_slice(&v.to_le_bytes());
+        self.put(v.to_le_bytes());
     }
 
     /// A `float64`.
     pub fn f64(&mut self, v: f64) {
-        self.align(8);
-        self.bytes.extend_from_slice(&v.to_le_bytes());
+        self.put(v.to_le_bytes());
     }
 
     /// A `string` (length with the NUL, bytes, NUL).

@@ -723,6 +723,25 @@ fn scan_from_message(m: &LaserScanMsg) -> Result<(LaserScan, u64, u64), String> 
     ))
 }
 
+/// `target_from_source` at `stamp`; an extrapolation (the stamp outside the data)
+/// is the inner error, for the caller to skip the scan; anything else (unknown
+/// frame, separate trees, a cycle) can never succeed and is the outer error's
+/// message, with `hint`.
+fn locate(
+    buffer: &TfBuffer,
+    (target, source): (&str, &str),
+    stamp: Nanos,
+    hint: &str,
+) -> Result<Result<Transform3, LookupError>, String> {
+    match buffer.lookup(target, source, stamp) {
+        Ok(t) => Ok(Ok(t)),
+        Err(e @ LookupError::Extrapolation { .. }) => Ok(Err(e)),
+        Err(e) => Err(format!(
+            "no transform from `{target}` to `{source}`: {e} ({hint})"
+        )),
+    }
+}
+
 /// Seconds since the epoch of a stamp, as `f64`.
 fn stamp_seconds(t: Nanos) -> f64 {
     t.div_euclid(1_000_000_000) as f64 + t.rem_euclid(1_000_000_000) as f64 * 1e-9
@@ -763,9 +782,6 @@ fn assemble(bag: &str, options: &BagOptions, mut g: Gathered<'_>) -> Result<BagL
         message,
         transforms: buffer.describe(),
     };
-    let structural = |what: &str, e: &LookupError, flags: &str| {
-        transform_error(format!("no transform {what}: {e} ({flags})"))
-    };
 
     // Bag order → stamp order.
     let mut scans = std::mem::take(&mut g.scans);
@@ -802,36 +818,29 @@ fn assemble(bag: &str, options: &BagOptions, mut g: Gathered<'_>) -> Result<BagL
             }
             return Err(e);
         }
-        let odom_from_base = match buffer.lookup(&odom_frame, &base_frame, stamp) {
-            Ok(t) => t,
-            Err(e @ LookupError::Extrapolation { .. }) => {
+        let odom_from_base = locate(
+            &buffer,
+            (&odom_frame, &base_frame),
+            stamp,
+            "set the frames with --odom-frame / --base-frame, or take odometry from a \
+             nav_msgs/msg/Odometry topic with --odom-topic",
+        );
+        let base_from_laser = locate(
+            &buffer,
+            (&base_frame, &laser_frame),
+            stamp,
+            "the laser's mounting comes from /tf_static (or /tf); was the bag recorded \
+             with /tf_static?",
+        );
+        let (odom_from_base, base_from_laser) = match (
+            odom_from_base.map_err(&transform_error)?,
+            base_from_laser.map_err(&transform_error)?,
+        ) {
+            (Ok(a), Ok(b)) => (a, b),
+            (Err(e), _) | (_, Err(e)) => {
                 g.info.scans_without_transform += 1;
                 first_gap.get_or_insert((stamp, e));
                 continue;
-            }
-            Err(e) => {
-                return Err(structural(
-                    &format!("from `{odom_frame}` to `{base_frame}`"),
-                    &e,
-                    "set the frames with --odom-frame / --base-frame, or take odometry \
-                     from a nav_msgs/msg/Odometry topic with --odom-topic",
-                ));
-            }
-        };
-        let base_from_laser = match buffer.lookup(&base_frame, &laser_frame, stamp) {
-            Ok(t) => t,
-            Err(e @ LookupError::Extrapolation { .. }) => {
-                g.info.scans_without_transform += 1;
-                first_gap.get_or_insert((stamp, e));
-                continue;
-            }
-            Err(e) => {
-                return Err(structural(
-                    &format!("from `{base_frame}` to the scans' frame `{laser_frame}`"),
-                    &e,
-                    "the laser's mounting comes from /tf_static (or /tf); was the bag \
-                     recorded with /tf_static?",
-                ));
             }
         };
         let z = base_from_laser.z_axis();

@@ -212,7 +212,10 @@ fn missing_transforms_list_the_tf_tree() {
     let e = read("room_no_static", &BagOptions::default())
         .unwrap_err()
         .to_string();
-    assert!(e.contains("`base_link` to the scans' frame `laser`"), "{e}");
+    assert!(
+        e.contains("no transform from `base_link` to `laser`"),
+        "{e}"
+    );
     assert!(e.contains("odom → base_link (61 samples"), "{e}");
 
     let e = read(

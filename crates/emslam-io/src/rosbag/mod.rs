@@ -237,7 +237,7 @@ pub enum BagError {
         listing: String,
     },
     /// A needed transform is absent, or unusable.
-    #[error("{path}: {message}\ntransforms in the bag:\n{transforms}")]
+    #[error("{path}: {message}\ntransforms in the bag:\n{transforms}{listing}")]
     Transform {
         /// The bag.
         path: String,
@@ -245,6 +245,8 @@ pub enum BagError {
         message: String,
         /// Every edge of the bag's tf tree.
         transforms: String,
+        /// The bag's topics and types.
+        listing: String,
     },
     /// A [`BagOptions`] value is unusable.
     #[error("invalid bag option: {0}")]
@@ -777,10 +779,12 @@ fn assemble(bag: &str, options: &BagOptions, mut g: Gathered<'_>) -> Result<BagL
         Some(t) => format!("{t} ({ODOMETRY}), {odom_frame} → {base_frame}"),
         None => format!("{} ({odom_frame} → {base_frame})", options.tf_topic),
     };
+    let topic_listing = listing(&g.info.topics);
     let transform_error = |message: String| BagError::Transform {
         path: bag.to_string(),
         message,
         transforms: buffer.describe(),
+        listing: topic_listing.clone(),
     };
 
     // Bag order → stamp order.

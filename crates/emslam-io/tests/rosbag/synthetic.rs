@@ -217,6 +217,10 @@ fn missing_transforms_list_the_tf_tree() {
         "{e}"
     );
     assert!(e.contains("odom → base_link (61 samples"), "{e}");
+    assert!(
+        e.contains("topics in the bag") && e.contains("sensor_msgs/msg/LaserScan"),
+        "{e}"
+    );
 
     let e = read(
         "room_mcap",

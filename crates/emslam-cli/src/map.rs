@@ -1,5 +1,6 @@
-//! `emslam map`: a CARMEN log in, maps, a trajectory and a summary out, with the
-//! uncertainty measures of every update ([`crate::metrics`]) alongside.
+//! `emslam map`: a CARMEN log or a ROS 2 bag ([`crate::bag`]) in, maps, a trajectory
+//! and a summary out, with the uncertainty measures of every update
+//! ([`crate::metrics`]) alongside.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -34,7 +35,8 @@ processed so far are written, with \"interrupted\": true and the last scan in su
 the exit status is then 130 (SIGINT) or 143 (SIGTERM). A second Ctrl-C quits at once,
 leaving whatever was already written (each file is complete or absent).")]
 pub struct MapArgs {
-    /// The log: CARMEN text, gzip or bzip2 (detected from the content).
+    /// The log: CARMEN text, gzip or bzip2 (detected from the content), or a ROS 2
+    /// bag (a rosbag2 folder, or one .mcap or .db3 file).
     pub log: PathBuf,
     /// Output directory (created if missing).
     #[arg(long)]
@@ -51,7 +53,8 @@ pub struct MapArgs {
     /// TOML file with `[motion]`, `[matcher]`, `[resampling]`, `[grid]`, `[update]`.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Skip malformed log lines (counted in the summary) instead of failing.
+    /// Skip malformed log lines or bag messages (counted in the summary) instead of
+    /// failing; a truncated MCAP is read up to the damage.
     #[arg(long)]
     pub skip_bad_lines: bool,
     /// No progress bar.
@@ -69,6 +72,10 @@ pub struct MapArgs {
     /// memory).
     #[arg(long, value_name = "SIZE", value_parser = crate::budget::parse_size)]
     pub max_memory: Option<u64>,
+    #[command(flatten)]
+    pub bag: crate::bag::BagArgs,
+    #[command(flatten)]
+    pub record: crate::record::RecordArgs,
 }
 
 /// Builds the filter configuration: defaults, then the file, then the flags.
@@ -100,7 +107,13 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         keep_file_order: true,
         ..ReadOptions::default()
     };
-    let log = read_log(&args.log, &options)?;
+    let (log, bag) = if emslam_io::rosbag::is_bag(&args.log) {
+        let bag = args.bag.read(&args.log, args.skip_bad_lines)?;
+        (bag.log, Some(bag.info))
+    } else {
+        args.bag.refuse_for(&args.log)?;
+        (read_log(&args.log, &options)?, None)
+    };
     if let Err(c) = cancel.check() {
         eprintln!(
             "{}: stopped while reading the log; nothing was written",
@@ -118,6 +131,7 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     plan.check_estimate(&estimate, &config)?;
     let created_out = !args.out.exists();
     ensure_dir(&args.out)?;
+    let mut recording = args.record.start(&log, bag.as_ref())?;
 
     let progress = crate::util::mapping_progress(log.lasers.len(), args.quiet);
     let mut session = MappingSession::new(config.clone())?.with_memory_budget(plan.budget.clone());
@@ -138,6 +152,9 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
             return Err(plan.exceeded(e, &estimate, &config, i + 1, log.lasers.len()));
         }
         metrics.after_scan(session.filter(), i, laser, &report)?;
+        if let Some(r) = recording.as_mut() {
+            r.after_scan(session.filter(), i, laser, &report, metrics.last_row())?;
+        }
         if i % 64 == 0 {
             progress.set_position(i as u64);
             progress.set_message(format!("{} resamplings", session.stats().resamplings));
@@ -160,6 +177,7 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         .context("the log produced no filter update")?;
     write_outputs(&args.out, &log, &trajectory, &best.grid)?;
     let measures = metrics.finish(session.filter())?;
+    let recorded = recording.map(|r| r.finish(session.filter())).transpose()?;
 
     let stats = session.stats();
     let processed = stats.scans;
@@ -199,6 +217,8 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         "peak_rss_bytes": peak_rss_bytes(),
         "uncertainty": measures,
         "metrics_time_s": measures["metrics_time_s"],
+        "bag": bag.as_ref().map(crate::bag::summary),
+        "record": recorded,
     });
     write_json(&args.out.join("summary.json"), &summary)?;
     if let Some((c, _)) = interrupted {
@@ -210,6 +230,9 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         return Ok(interrupt::exit_code(c));
     }
     if !args.quiet {
+        for w in bag.iter().flat_map(crate::bag::warnings) {
+            eprintln!("warning: {w}");
+        }
         eprintln!(
             "mapped {} scans ({} updates, {} resamplings) in {:.1} s; outputs in {}",
             log.lasers.len(),

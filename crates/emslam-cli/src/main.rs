@@ -69,7 +69,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
     }
-    let cancel = interrupt::install()?;
+    // Only the commands that check the flag take over Ctrl-C; the others keep the
+    // default (the process ends at once).
+    let cancel = match &cli.command {
+        Command::Map(_) | Command::Explore(_) | Command::Figure(_) => interrupt::install()?,
+        _ => emslam_core::cancel::Cancel::new(),
+    };
     match cli.command {
         Command::Map(args) => map::run(args, &cancel),
         Command::Eval(args) => eval::run(args),

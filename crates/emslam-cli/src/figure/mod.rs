@@ -15,16 +15,19 @@ mod loops;
 pub mod plot;
 mod resolution;
 
-use emslam_core::cancel::Cancel;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use emslam_core::cancel::Cancel;
 
 /// Arguments of `emslam figure`.
 #[derive(Args, Debug)]
+#[command(after_help = "\
+Ctrl-C (SIGINT) or SIGTERM stops every run at its next scan and writes nothing (a figure of
+part of its runs is not the figure); the exit status is 130 (SIGINT) or 143 (SIGTERM).")]
 pub struct FigureArgs {
     /// Which figure to make.
     #[arg(value_enum)]

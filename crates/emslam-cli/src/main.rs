@@ -1,16 +1,20 @@
 //! `emslam`: the command line. Subcommands only parse arguments into library
 //! configurations, call the libraries and report; no algorithm lives here.
 
+mod bag;
 mod bench;
+mod budget;
 mod demo;
 mod eval;
 mod explore;
 mod explore_picture;
 mod figure;
 mod info;
+mod interrupt;
 mod map;
 mod mapscore;
 mod metrics;
+mod record;
 mod simulate;
 mod util;
 
@@ -32,7 +36,7 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Map a CARMEN log (plain, .gz or .bz2) with the particle filter.
+    /// Map a CARMEN log (plain, .gz or .bz2) or a ROS 2 bag with the particle filter.
     Map(map::MapArgs),
     /// Score a trajectory against ground-truth relations (Kümmerle et al. 2009)
     /// or a simulated truth, or a map against a simulated world.
@@ -65,15 +69,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
     }
+    // Only the commands that check the flag take over Ctrl-C; the others keep the
+    // default (the process ends at once).
+    let cancel = match &cli.command {
+        Command::Map(_) | Command::Explore(_) | Command::Figure(_) => interrupt::install()?,
+        _ => emslam_core::cancel::Cancel::new(),
+    };
     match cli.command {
-        Command::Map(args) => map::run(args),
+        Command::Map(args) => map::run(args, &cancel),
         Command::Eval(args) => eval::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
         Command::Info(args) => info::run(args),
-        Command::Explore(args) => explore::run(args),
-        Command::Figure(args) => figure::run(args),
+        Command::Explore(args) => explore::run(args, &cancel),
+        Command::Figure(args) => figure::run(args, &cancel),
     }
 }
 

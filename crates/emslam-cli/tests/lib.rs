@@ -5,11 +5,13 @@
 #![allow(missing_docs)]
 
 mod bad_input;
+mod bag;
 mod common;
 mod demo;
 mod eval_truth;
 mod explore;
 mod figure;
+mod limits;
 mod real_data;
 mod simulate;
 mod uncertainty;

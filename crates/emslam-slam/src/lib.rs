@@ -29,6 +29,7 @@ pub mod filter;
 pub mod frontend;
 pub mod gain;
 pub mod matcher;
+pub mod memory;
 pub mod resample;
 pub mod session;
 pub mod trajectory;
@@ -45,4 +46,12 @@ pub enum SlamError {
     /// A configuration value is out of range or a file does not parse.
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// A configuration file does not parse or holds an invalid value.
+    #[error("{path}: invalid configuration: {message}")]
+    ConfigFile {
+        /// The file.
+        path: String,
+        /// What is wrong, with the line and column or the key.
+        message: String,
+    },
 }

@@ -10,6 +10,7 @@
 //! rotation error of the scans between updates, 1.0° to 0.5°, against relying on
 //! the motion since the last update alone).
 
+use emslam_core::grid::budget::MemoryBudget;
 use emslam_core::pose::normalize_angle;
 use emslam_core::{LaserScan, Pose2};
 
@@ -74,6 +75,12 @@ impl MappingSession {
             updates: Vec::new(),
             stats: SessionStats::default(),
         })
+    }
+
+    /// Charges the particles' maps to `budget` (see [`Rbpf::with_memory_budget`]).
+    pub fn with_memory_budget(mut self, budget: std::sync::Arc<MemoryBudget>) -> Self {
+        self.filter = self.filter.with_memory_budget(budget);
+        self
     }
 
     /// Feeds one scan (see [`Rbpf::process`]).

@@ -180,6 +180,7 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     let recorded = recording.map(|r| r.finish(session.filter())).transpose()?;
 
     let stats = session.stats();
+    let health = session.health();
     let processed = stats.scans;
     let summary = json!({
         "interrupted": interrupted.is_some(),
@@ -211,6 +212,7 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         "resamplings": stats.resamplings,
         "match_evaluations": stats.match_evaluations,
         "rejected_matches": stats.rejected_matches,
+        "health": &health,
         "best_particle": session.filter().best_index(),
         "wall_time_s": started.elapsed().as_secs_f64(),
         "mapping_time_s": mapping_s,
@@ -228,6 +230,16 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
             args.out.display()
         );
         return Ok(interrupt::exit_code(c));
+    }
+    // Always said, --quiet or not: a bent map must not pass for a good one.
+    for w in &health.warnings {
+        eprintln!("warning: this run looks broken: {w}");
+    }
+    if !health.warnings.is_empty() {
+        eprintln!(
+            "warning: the map in {} is likely wrong; the figures are under \"health\" in summary.json",
+            args.out.display()
+        );
     }
     if !args.quiet {
         for w in bag.iter().flat_map(crate::bag::warnings) {

@@ -40,6 +40,12 @@ pub(crate) struct Row {
     pub(crate) distance_m: f64,
     pub(crate) resampled: bool,
     pub(crate) n_eff_before_resampling: f64,
+    /// Mean match score of the particles (fraction of end points on a wall).
+    match_score: f64,
+    /// Particles whose match was rejected.
+    rejected_matches: usize,
+    /// Share of the scan the best particle's map contradicts.
+    contradiction_share: f64,
     pub(crate) measures: StepMeasures,
     pub(crate) closures: ClosureFlags,
 }
@@ -143,6 +149,9 @@ impl MetricsRecorder {
                 distance_m: self.distance_m,
                 resampled: report.resampled,
                 n_eff_before_resampling: report.n_eff,
+                match_score: report.match_score,
+                rejected_matches: report.rejected_matches,
+                contradiction_share: report.contradiction_share,
                 measures,
                 closures,
             });
@@ -247,13 +256,14 @@ impl MetricsRecorder {
                  joint_entropy_nats,joint_path_term_nats,joint_map_term_nats,\
                  path_entropy_nats,n_eff,particle_area_m2,resampled,\
                  n_eff_before_resampling,path_entropy_xy_nats,em_area_m2,\
-                 joint_map_region_cells,closure_emmi,closure_n_eff,closure_particle_area"
+                 joint_map_region_cells,closure_emmi,closure_n_eff,closure_particle_area,\
+                 match_score,rejected_matches,contradiction_share"
             )?;
             for r in &self.rows {
                 let m = &r.measures;
                 writeln!(
                     w,
-                    "{},{},{:.6},{:.4},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    "{},{},{:.6},{:.4},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{:.4}",
                     r.update,
                     r.scan,
                     r.timestamp,
@@ -275,6 +285,9 @@ impl MetricsRecorder {
                     u8::from(r.closures.emmi),
                     u8::from(r.closures.n_eff),
                     u8::from(r.closures.particle_area),
+                    r.match_score,
+                    r.rejected_matches,
+                    r.contradiction_share,
                 )?;
             }
             Ok(())

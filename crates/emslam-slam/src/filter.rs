@@ -75,6 +75,10 @@ pub struct StepReport {
     pub motion_since_update: Pose2,
     /// What the laser odometry did with this scan (`None` where it is off).
     pub odometry: Option<Track>,
+    /// Fraction of the scan's matched end points that the best particle's map
+    /// contradicts at its new pose (free cells, no wall near; 0 when no update
+    /// ran; see [`ScanMatcher::contradiction_share`]).
+    pub contradiction_share: f64,
 }
 
 /// The filter.
@@ -231,6 +235,7 @@ impl Rbpf {
             match_score: 0.0,
             motion_since_update: Pose2::IDENTITY,
             odometry: None,
+            contradiction_share: 0.0,
         };
         // The motion frame: laser odometry where it runs, else wheel odometry.
         let motion_pose = match self.frontend.as_mut() {
@@ -319,6 +324,13 @@ impl Rbpf {
         report.evaluations = outcomes.iter().map(|o| o.0 as u64).sum();
         report.rejected_matches = outcomes.iter().filter(|o| o.1).count();
         report.match_score = outcomes.iter().map(|o| o.2).sum::<f64>() / outcomes.len() as f64;
+        let best = &self.particles[self.best_index()];
+        report.contradiction_share = matcher.contradiction_share(
+            &best.grid,
+            &best.world_from_robot,
+            &robot_from_laser,
+            &prepared,
+        );
 
         let mut log_weights: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
         let weights = normalize_log_weights(&mut log_weights);

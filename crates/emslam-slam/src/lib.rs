@@ -28,6 +28,7 @@ pub mod detect;
 pub mod filter;
 pub mod frontend;
 pub mod gain;
+pub mod health;
 pub mod matcher;
 pub mod memory;
 pub mod resample;

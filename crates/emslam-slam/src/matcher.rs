@@ -295,6 +295,43 @@ impl ScanMatcher {
         h
     }
 
+    /// The fraction of matched end points (0..1) that land in a cell the map holds
+    /// free with no wall in the window: where the scan contradicts the map. A
+    /// moved door or a person gives a few per cent; a map seen again from a pose
+    /// that is off (a loop closed onto a bent map) gives many.
+    pub fn contradiction_share(
+        &self,
+        grid: &OccupancyGrid,
+        world_from_robot: &Pose2,
+        robot_from_laser: &Pose2,
+        scan: &PreparedScan,
+    ) -> f64 {
+        let world_from_laser = *world_from_robot * *robot_from_laser;
+        let (s, c) = world_from_laser.theta.sin_cos();
+        let points = &scan.matched;
+        if points.in_laser.is_empty() {
+            return 0.0;
+        }
+        let mut contradicting = 0;
+        for (p, b) in points.in_laser.iter().zip(&points.bearings) {
+            let end = [
+                world_from_laser.x + c * p[0] - s * p[1],
+                world_from_laser.y + s * p[0] + c * p[1],
+            ];
+            if grid.log_odds(grid.cell_from_world(end)) > self.query.free_at {
+                continue;
+            }
+            let toward_sensor = [-(c * b[0] - s * b[1]), -(s * b[0] + c * b[1])];
+            if grid
+                .nearest_hit_sq(end, toward_sensor, &self.query)
+                .is_none()
+            {
+                contradicting += 1;
+            }
+        }
+        contradicting as f64 / points.in_laser.len() as f64
+    }
+
     /// Hill-climbs from `initial` to the best-scoring robot pose.
     pub fn optimize(
         &self,

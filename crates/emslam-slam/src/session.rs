@@ -17,6 +17,7 @@ use emslam_core::{LaserScan, Pose2};
 use crate::SlamError;
 use crate::config::RbpfConfig;
 use crate::filter::{Rbpf, StepReport};
+use crate::health::{HealthReport, RunHealth};
 
 /// Counts over a whole session.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
@@ -31,11 +32,6 @@ pub struct SessionStats {
     pub match_evaluations: u64,
     /// Particle updates whose match was rejected (kept the odometry sample).
     pub rejected_matches: u64,
-    /// Scans the laser odometry matched.
-    pub odometry_matched: usize,
-    /// Scans where the laser odometry found wheel odometry failed (the match lay
-    /// beyond the odometry's gate).
-    pub odometry_failed: usize,
 }
 
 /// Where one scan lies along the motion between two updates.
@@ -64,6 +60,7 @@ pub struct MappingSession {
     /// (identity and zero for update 0).
     updates: Vec<(Pose2, f64)>,
     stats: SessionStats,
+    health: RunHealth,
 }
 
 impl MappingSession {
@@ -74,6 +71,7 @@ impl MappingSession {
             scans: Vec::new(),
             updates: Vec::new(),
             stats: SessionStats::default(),
+            health: RunHealth::default(),
         })
     }
 
@@ -111,10 +109,7 @@ impl MappingSession {
             },
         };
         self.scans.push(place);
-        if let Some(track) = report.odometry {
-            self.stats.odometry_matched += usize::from(track.matched);
-            self.stats.odometry_failed += usize::from(track.odometry_failed);
-        }
+        self.health.observe(&self.filter, &report);
         self.stats.scans += 1;
         self.stats.updates = self.filter.updates();
         self.stats.resamplings = self.filter.resamplings();
@@ -131,6 +126,11 @@ impl MappingSession {
     /// Counts so far.
     pub fn stats(&self) -> &SessionStats {
         &self.stats
+    }
+
+    /// Whether the run looks sound so far, with its figures ([`crate::health`]).
+    pub fn health(&self) -> HealthReport {
+        self.health.report()
     }
 
     /// The best particle's corrected robot pose at every scan processed, in the
@@ -209,8 +209,8 @@ mod tests {
             s.process(Pose2::new(0.1 * i as f64, 0.0, 0.0), Pose2::IDENTITY, &scan);
         }
         assert_eq!(s.stats().updates, 1, "{:?}", s.stats());
-        assert_eq!(s.stats().odometry_matched, 9);
-        assert_eq!(s.stats().odometry_failed, 9);
+        let h = s.health();
+        assert_eq!((h.odometry_matched, h.odometry_failed), (9, 9), "{h:?}");
         for p in s.corrected_trajectory() {
             assert!(p.translation_norm() < 0.01 && p.theta.abs() < 0.01, "{p:?}");
         }

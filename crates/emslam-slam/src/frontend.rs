@@ -161,20 +161,30 @@ impl LaserOdometry {
         if self.maps[reference].scans > 0 && fine_scan.matched_len() > 0 {
             let grid = &self.maps[reference].grid;
             let coarse_scan = PreparedScan::new(scan, &self.coarse_config);
-            let mut m = self
-                .fine
-                .optimize(grid, predicted, robot_from_laser, &fine_scan);
-            let start = self
-                .coarse
-                .optimize(grid, predicted, robot_from_laser, &coarse_scan)
-                .world_from_robot;
-            if start != predicted {
-                let m2 = self
-                    .fine
-                    .optimize(grid, start, robot_from_laser, &fine_scan);
-                if m2.score > m.score {
-                    m = m2;
-                }
+            // The fine climb from the prediction, and the coarse stage followed by
+            // a fine climb from where it ends, side by side (independent, so the
+            // result does not depend on the threads).
+            let (from_prediction, from_coarse) = rayon::join(
+                || {
+                    self.fine
+                        .optimize(grid, predicted, robot_from_laser, &fine_scan)
+                },
+                || {
+                    let start = self
+                        .coarse
+                        .optimize(grid, predicted, robot_from_laser, &coarse_scan)
+                        .world_from_robot;
+                    (start != predicted).then(|| {
+                        self.fine
+                            .optimize(grid, start, robot_from_laser, &fine_scan)
+                    })
+                },
+            );
+            let mut m = from_prediction;
+            if let Some(m2) = from_coarse
+                && m2.score > m.score
+            {
+                m = m2;
             }
             track.score_fraction = m.score / fine_scan.matched_len() as f64;
             if track.score_fraction >= self.fine_config.minimum_score {

@@ -60,10 +60,7 @@ impl OccupancyGrid {
         };
         let w = query.window;
         let mut best = f64::INFINITY;
-        let mut consider = |dx: i32, dy: i32, value: LogOdds| {
-            if value < query.occupied_at {
-                return;
-            }
+        let consider = |best: &mut f64, dx: i32, dy: i32| {
             let free = CellIndex {
                 x: f.x + dx,
                 y: f.y + dy,
@@ -72,7 +69,7 @@ impl OccupancyGrid {
                 return;
             }
             let d2 = (dx as f64 - ox).powi(2) + (dy as f64 - oy).powi(2);
-            best = best.min(d2);
+            *best = best.min(d2);
         };
         let (t0, o0) = CellIndex {
             x: c.x - w,
@@ -84,23 +81,41 @@ impl OccupancyGrid {
             y: c.y + w,
         }
         .split();
+        // Rows from the end point's outwards: a row whose nearest possible cell is
+        // no nearer than the best hit so far cannot improve it, and neither can
+        // the rows beyond it (the minimum, hence the score, is unchanged; on a
+        // wall, most of a wide window is never read).
+        let rows = std::iter::once(0).chain((1..=w).flat_map(|k| [-k, k]));
+        let row_is_useful = |dy: i32, best: f64| (dy as f64 - oy).powi(2) < best;
         if t0 == t1 {
             // The whole window sits in one tile (the common case): index it directly.
             let tile = self.tiles.get(t0)?;
-            for dy in -w..=w {
+            let cells = tile.cells();
+            for dy in rows {
+                if !row_is_useful(dy, best) {
+                    continue;
+                }
                 let row = o0 + ((dy + w) << TILE_SHIFT) as usize;
                 for dx in -w..=w {
-                    consider(dx, dy, tile.cells()[row + (dx + w) as usize]);
+                    let v = cells[row + (dx + w) as usize];
+                    if v >= query.occupied_at {
+                        consider(&mut best, dx, dy);
+                    }
                 }
             }
         } else {
-            for dy in -w..=w {
+            for dy in rows {
+                if !row_is_useful(dy, best) {
+                    continue;
+                }
                 for dx in -w..=w {
                     let v = self.log_odds(CellIndex {
                         x: c.x + dx,
                         y: c.y + dy,
                     });
-                    consider(dx, dy, v);
+                    if v >= query.occupied_at {
+                        consider(&mut best, dx, dy);
+                    }
                 }
             }
         }
@@ -146,5 +161,42 @@ mod tests {
         assert!((d2 - (0.12f64.powi(2) + 0.05f64.powi(2))).abs() < 1e-9);
         // Far from anything: no match.
         assert!(g.nearest_hit_sq([5.0, 5.0], [-1.0, 0.0], &q).is_none());
+    }
+
+    proptest::proptest! {
+        /// The row-skipping search finds exactly the minimum of a full scan of
+        /// the window, on random grids, end points and windows (tile edges included).
+        #[test]
+        fn equals_the_brute_force_minimum(
+            cells in proptest::collection::vec(((58..70i32, -6..6i32), -60..60i8), 0..120),
+            end in (5.8f64..7.0, -0.6f64..0.6),
+            angle in 0.0f64..std::f64::consts::TAU,
+            window in 0..4i32,
+        ) {
+            let mut g = OccupancyGrid::new(0.1);
+            for ((x, y), v) in &cells {
+                g.set_log_odds(CellIndex { x: *x, y: *y }, *v);
+            }
+            let q = HitQuery { window, occupied_at: 10, free_at: -1 };
+            let toward = [angle.cos(), angle.sin()];
+            let inv = 1.0 / 0.1;
+            let (fx, fy) = (end.0 * inv, end.1 * inv);
+            let (cx, cy) = (fx.floor() as i32, fy.floor() as i32);
+            let (ox, oy) = (fx - cx as f64 - 0.5, fy - cy as f64 - 0.5);
+            let (px, py) = ((fx + 1.5 * toward[0]).floor() as i32, (fy + 1.5 * toward[1]).floor() as i32);
+            let mut best = f64::INFINITY;
+            for dy in -window..=window {
+                for dx in -window..=window {
+                    let occupied = g.log_odds(CellIndex { x: cx + dx, y: cy + dy }) >= q.occupied_at;
+                    let free = g.log_odds(CellIndex { x: px + dx, y: py + dy }) <= q.free_at;
+                    if occupied && free {
+                        best = best.min((dx as f64 - ox).powi(2) + (dy as f64 - oy).powi(2));
+                    }
+                }
+            }
+            let expected = best.is_finite().then_some(best * 0.1 * 0.1);
+            let got = g.nearest_hit_sq([end.0, end.1], toward, &q);
+            proptest::prop_assert_eq!(got, expected);
+        }
     }
 }

@@ -50,7 +50,8 @@ pub struct MapArgs {
     /// Seed of every random draw (overrides the configuration file).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// TOML file with `[motion]`, `[matcher]`, `[resampling]`, `[grid]`, `[update]`.
+    /// TOML file with `[motion]`, `[laser_odometry]`, `[matcher]`, `[resampling]`, `[grid]`,
+    /// `[update]` (any subset; see the README for the defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Skip malformed log lines or bag messages (counted in the summary) instead of

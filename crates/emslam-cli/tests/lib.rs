@@ -6,6 +6,7 @@
 
 mod bad_input;
 mod bag;
+mod bench;
 mod common;
 mod demo;
 mod eval_truth;

@@ -3,8 +3,13 @@
 
 use crate::common::{data_file, emslam, stderr, stdout};
 
-fn map(log: &std::path::Path, out: &std::path::Path, extra: &[&str]) {
-    let mut args: Vec<&str> = extra.to_vec();
+/// `emslam [global…] map LOG --quiet --out OUT [map_args…]`.
+fn map(log: &std::path::Path, out: &std::path::Path, global: &[&str]) {
+    map_with(log, out, global, &[]);
+}
+
+fn map_with(log: &std::path::Path, out: &std::path::Path, global: &[&str], map_args: &[&str]) {
+    let mut args: Vec<&str> = global.to_vec();
     args.extend([
         "map",
         log.to_str().unwrap(),
@@ -12,6 +17,7 @@ fn map(log: &std::path::Path, out: &std::path::Path, extra: &[&str]) {
         "--out",
         out.to_str().unwrap(),
     ]);
+    args.extend(map_args);
     let o = emslam(&args);
     assert!(o.status.success(), "{}", stderr(&o));
 }
@@ -80,7 +86,7 @@ fn maps_within(log: &str, relations: &str, max_trans: f64, max_rot: f64) {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
-    map(&log, tmp.path(), &["--metrics-every", "0"]);
+    map_with(&log, tmp.path(), &[], &["--metrics-every", "0"]);
     let (trans, rot) = eval(&tmp.path().join("trajectory.txt"), &rel);
     println!("{}: {trans:.4} m, {rot:.3} deg", log.display());
     assert!(

@@ -36,11 +36,13 @@ pub const MAX_REJECTED_SHARE: f64 = 0.10;
 pub const MAX_FINAL_PARTICLE_AREA_M2: f64 = 20.0;
 
 /// Mean contradiction share over [`CONTRADICTION_WINDOW`] updates above which a
-/// run is flagged as possibly bent. Good runs of the benchmark peak at 0.18–0.41
-/// (doors, people, glass, the far ends of corridors seen again); two bent ones
-/// (a loop closed onto 0.7 m and 5.7 m of drift) at 0.50 and 0.59. The margin is
-/// thin, so the warning says "may".
-pub const MAX_CONTRADICTION_SHARE: f64 = 0.45;
+/// run is flagged as possibly bent. Good runs of the benchmark peak at 0.18–0.48
+/// (doors, people, glass, the far ends of corridors seen again; aces, mapped to
+/// 0.05 m, 0.48 where its last loop closes); fr079 mapped without the laser
+/// odometry (5.7 m of error) peaks at 0.59. A loop closed onto 0.7 m of drift
+/// (belgioioso, perturbation seed 3) peaks at 0.50 and is not flagged: the
+/// margin is thin both ways, so the warning says "may".
+pub const MAX_CONTRADICTION_SHARE: f64 = 0.55;
 
 /// Share of scans the laser odometry must match; below it the motion between
 /// updates came from wheel odometry alone for too long.
@@ -283,20 +285,20 @@ mod tests {
             ..first
         };
         h.observe(&f, &first);
-        // 30 updates where 10 % of each scan is contradicted, then 20 at 60 %.
+        // 30 updates where 10 % of each scan is contradicted, then 20 at 80 %.
         for u in 1..=50 {
             let step = StepReport {
                 update: Some(u),
-                contradiction_share: if u > 30 { 0.6 } else { 0.1 },
+                contradiction_share: if u > 30 { 0.8 } else { 0.1 },
                 ..first
             };
             h.observe(&f, &step);
             let r = h.report();
-            // The window's mean passes 45 % with 15 of its 20 updates at 60 %.
-            assert_eq!(!r.warnings.is_empty(), u >= 45, "update {u}: {r:?}");
+            // The window's mean passes 55 % with 13 of its 20 updates at 80 %.
+            assert_eq!(!r.warnings.is_empty(), u >= 43, "update {u}: {r:?}");
         }
         let r = h.report();
-        assert!((r.worst_contradiction_share - 0.6).abs() < 1e-12);
+        assert!((r.worst_contradiction_share - 0.8).abs() < 1e-12);
         assert_eq!(
             (r.worst_contradiction_update, r.worst_contradiction_scan),
             (50, 50)

@@ -13,7 +13,7 @@ use emslam_explore::{Decision, TargetKind};
 use emslam_io::mapimage::{self, MapImage};
 use emslam_slam::Rbpf;
 
-use crate::figure::plot::{plot_error, register_font};
+use emslam_io::plot::{FONT, plot_error, register_shipped_font};
 
 const WIDTH: usize = 1400;
 const HEIGHT: usize = 900;
@@ -56,7 +56,7 @@ fn gray_to_rgb(img: &MapImage) -> Vec<u8> {
 
 /// Writes the picture of decision `d`, made on `filter`, to `path`.
 pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
-    register_font()?;
+    register_shipped_font()?;
     let best = filter.best().context("the filter has no particle")?;
     let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
     let mut map_rgb = mapimage::rgb_from_image(&image);
@@ -128,7 +128,7 @@ pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
             d.candidates.len(),
             d.chosen.map_or("none".to_string(), |c| c.to_string())
         );
-        root.draw(&Text::new(title, (10, 5), ("sans-serif", 20).into_font()))
+        root.draw(&Text::new(title, (10, 5), (FONT, 20).into_font()))
             .map_err(plot_error)?;
         for (i, c) in d.candidates.iter().enumerate() {
             let (x, y) = to_pixel(c.candidate.target);
@@ -142,7 +142,7 @@ pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
             root.draw(&Text::new(
                 format!("{i}"),
                 (x + 4, y - 14),
-                ("sans-serif", 14).into_font().color(&color),
+                (FONT, 14).into_font().color(&color),
             ))
             .map_err(plot_error)?;
         }
@@ -150,7 +150,7 @@ pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
             root.draw(&Text::new(
                 t,
                 (x as i32, MAP_BOX.1 as i32 + 8),
-                ("sans-serif", 16).into_font(),
+                (FONT, 16).into_font(),
             ))
             .map_err(plot_error)?;
         }
@@ -183,7 +183,7 @@ pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
         let (lo, hi) = finite.fold((0.0f64, 0.0f64), |(l, h), v| (l.min(v), h.max(v)));
         let pad = 0.05 * (hi - lo).max(1.0);
         let mut chart = ChartBuilder::on(&bars)
-            .caption(caption, ("sans-serif", 15))
+            .caption(caption, (FONT, 15))
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(60)

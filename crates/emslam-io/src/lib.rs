@@ -8,7 +8,8 @@
 //! - [`trajectory`]: plain-text `timestamp x y theta` trajectories;
 //! - [`mapimage`]: occupancy grids as map_server PGM + YAML and PNG, expected maps as
 //!   grey-level images, and drawing on them;
-//! - [`plot`]: measures against the filter step, as stacked panels in a PNG;
+//! - [`plot`]: every chart (line charts, heat maps, measures against the filter
+//!   step), drawn with the one font the repository ships;
 //! - [`atomic`]: write-to-temp-then-rename, so a crash never leaves half a file.
 //!
 //! Every parser returns a typed error naming the file (and the line, where there is

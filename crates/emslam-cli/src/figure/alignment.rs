@@ -16,7 +16,7 @@ use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use super::plot::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Range noise of the simulated laser, metres.
 pub const SIGMAS: [f64; 3] = [0.005, 0.02, 0.05];

@@ -7,7 +7,7 @@
 use emslam_core::information::binary_entropy_bits;
 
 use super::Output;
-use super::plot::{HeatMap, heat_maps};
+use emslam_io::plot::charts::{HeatMap, heat_maps};
 
 /// Samples per axis of `p1` and `p2` (a step of 0.01).
 pub const SAMPLES: usize = 101;

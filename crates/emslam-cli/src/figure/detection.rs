@@ -21,7 +21,7 @@ use emslam_slam::detect::{DetectorConfig, ExtremumDetector, Threshold};
 use super::Output;
 use super::ensemble::{Ensemble, Realization, Sample};
 use super::loops::mean_std;
-use super::plot::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
 
 /// How far before a true closure a detection may come, metres.
 pub const LEAD_M: f64 = 10.0;

@@ -14,10 +14,10 @@ use emslam_explore::{ExploreConfig, Policy};
 use emslam_io::mapimage::{FREE_PIXEL, OCCUPIED_PIXEL};
 
 use super::Output;
-use super::plot::{Legend, Panel, Series, Stroke, line_charts};
 use crate::explore::{Scored, filter_config, run_scored, setup};
 use crate::mapscore::{WorldTruth, rasterise_world};
 use crate::simulate::{load_scenario, world_and_start};
+use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Seeds per policy unless told otherwise.
 pub const DEFAULT_RUNS: usize = 10;

@@ -6,7 +6,7 @@
 use emslam_core::limit::{continuous_mean_information, rasterized_mean_information};
 
 use super::Output;
-use super::plot::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Circle radii (the range every beam reads), metres.
 pub const RADII: [f64; 2] = [2.0, 5.0];

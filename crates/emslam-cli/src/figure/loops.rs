@@ -16,7 +16,7 @@ use anyhow::Context;
 
 use super::Output;
 use super::ensemble::Ensemble;
-use super::plot::{Legend, Marker, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::charts::{Legend, Marker, Panel, Series, Stroke, line_charts};
 
 /// Spacing of the distance grid the realizations are averaged on, metres.
 pub const GRID_STEP_M: f64 = 0.5;

@@ -12,7 +12,6 @@ mod ensemble;
 mod exploration;
 mod limit;
 mod loops;
-pub mod plot;
 mod resolution;
 
 use std::io::Write;
@@ -202,7 +201,7 @@ impl Output<'_> {
         .with_context(|| format!("cannot write {}", path.display()))
     }
 
-    fn png(&self, image: &plot::Rgb) -> anyhow::Result<()> {
+    fn png(&self, image: &emslam_io::plot::Rgb) -> anyhow::Result<()> {
         let path = self.path("png");
         emslam_io::mapimage::write_png_rgb(&path, image.width, image.height, &image.pixels)
             .with_context(|| format!("cannot write {}", path.display()))

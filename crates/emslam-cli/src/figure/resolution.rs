@@ -19,7 +19,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use super::plot::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Cell sizes, metres, coarse to fine (the paper's 128 cm … 0.25 cm).
 pub const CELL_SIZES: [f64; 10] = [

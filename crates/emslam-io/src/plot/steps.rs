@@ -1,34 +1,13 @@
 //! Line plots of measures against a shared x axis (the filter step), one panel per
 //! measure stacked top to bottom, with thin vertical lines marking events (the
 //! resampling steps) — the layout of Fig. 8 (e)–(h) of Blanco et al. (2008).
-//!
-//! Drawn with `plotters` into an in-memory RGB buffer and written with
-//! [`crate::mapimage::write_png_rgb`], so the PNG appears atomically like every other
-//! output. Text is set in DejaVu Sans, shipped in `assets/` with its licence and
-//! compiled in: plotting needs no system fonts, so it works headless and in CI.
-//!
-//! The data is plain slices, so this module knows nothing of particle filters; the
-//! command line decides what goes in which panel.
 
 use std::io;
 use std::path::Path;
-use std::sync::OnceLock;
 
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
 
-/// Font family name the shipped font is registered under.
-const FONT: &str = "sans-serif";
-
-/// DejaVu Sans (Bitstream Vera licence, see `assets/DejaVuSans-LICENSE.txt`).
-static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-
-/// Registers the shipped font once; false if it does not parse (never, for the file
-/// in the repository).
-fn font_ready() -> bool {
-    static READY: OnceLock<bool> = OnceLock::new();
-    *READY.get_or_init(|| register_font(FONT, FontStyle::Normal, DEJAVU_SANS).is_ok())
-}
+use super::{FONT, plot_error, register_shipped_font};
 
 /// One panel: a title (say what and in which unit) and one value per x.
 #[derive(Clone, Copy, Debug)]
@@ -57,10 +36,6 @@ pub struct StepPlot<'a> {
     pub width: u32,
     /// Image height, pixels.
     pub height: u32,
-}
-
-fn plot_error(e: impl std::fmt::Display) -> io::Error {
-    io::Error::other(format!("cannot draw the plot: {e}"))
 }
 
 /// `[lo, hi]` of the finite values, widened so that a constant series still gets a
@@ -121,9 +96,7 @@ pub fn render_rgb(plot: &StepPlot<'_>) -> io::Result<Vec<u8>> {
             plot.x.len()
         )));
     }
-    if !font_ready() {
-        return Err(plot_error("the shipped font does not load"));
-    }
+    register_shipped_font()?;
     let mut buffer = vec![255u8; plot.width as usize * plot.height as usize * 3];
     {
         let root =

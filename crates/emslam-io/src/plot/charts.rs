@@ -1,17 +1,12 @@
-//! Line charts and heat maps for the figures, drawn with plotters into an RGB buffer
-//! that the caller writes with `mapimage::write_png_rgb` (atomically).
-//!
-//! The font is the DejaVu Sans the repository ships (`assets/`), registered once, so
-//! plotting needs no system fonts and works headless.
+//! Line charts and heat maps for the paper's figures: panels of curves on linear or
+//! logarithmic axes laid out in a grid, and scalar fields on the unit square with a
+//! shared colour bar.
 
-use std::sync::Once;
+use std::io;
 
-use anyhow::{Context, anyhow};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
-/// The font every chart uses, shipped with the crate (DejaVu licence in `assets/`).
-const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+use super::{FONT, Rgb, plot_error, register_shipped_font};
 
 /// Colours for successive series (colour-blind-safe Okabe–Ito palette).
 const PALETTE: [RGBColor; 7] = [
@@ -23,17 +18,6 @@ const PALETTE: [RGBColor; 7] = [
     RGBColor(86, 180, 233),
     RGBColor(0, 0, 0),
 ];
-
-/// Registers the shipped font as `sans-serif` (once; later calls return at once).
-pub fn register_font() -> anyhow::Result<()> {
-    static ONCE: Once = Once::new();
-    let mut result = Ok(());
-    ONCE.call_once(|| {
-        result = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-            .map_err(|_| anyhow!("the shipped DejaVu Sans font does not parse"));
-    });
-    result
-}
 
 /// One curve of a chart.
 #[derive(Clone, Debug)]
@@ -102,23 +86,12 @@ pub enum Legend {
     LowerMiddle,
 }
 
-/// An RGB image, 3 bytes per pixel, row 0 at the top.
-pub struct Rgb {
-    /// Width, pixels.
-    pub width: usize,
-    /// Height, pixels.
-    pub height: usize,
-    /// `3 · width · height` bytes.
-    pub pixels: Vec<u8>,
-}
-
 /// Draws `panels` side by side in `columns` columns, each `panel_size` pixels.
-pub fn line_charts(
-    panels: &[Panel],
-    columns: usize,
-    panel_size: (u32, u32),
-) -> anyhow::Result<Rgb> {
-    register_font()?;
+///
+/// # Errors
+/// If drawing fails.
+pub fn line_charts(panels: &[Panel], columns: usize, panel_size: (u32, u32)) -> io::Result<Rgb> {
+    register_shipped_font()?;
     let columns = columns.max(1);
     let rows = panels.len().div_ceil(columns).max(1);
     let (w, h) = (panel_size.0 * columns as u32, panel_size.1 * rows as u32);
@@ -128,7 +101,8 @@ pub fn line_charts(
         root.fill(&WHITE).map_err(plot_error)?;
         let areas = root.split_evenly((rows, columns));
         for (panel, area) in panels.iter().zip(areas.iter()) {
-            draw_panel(panel, area).with_context(|| format!("drawing “{}”", panel.title))?;
+            draw_panel(panel, area)
+                .map_err(|e| io::Error::other(format!("drawing “{}”: {e}", panel.title)))?;
         }
         root.present().map_err(plot_error)?;
     }
@@ -137,11 +111,6 @@ pub fn line_charts(
         height: h as usize,
         pixels,
     })
-}
-
-/// A plotters error as an `anyhow` error.
-pub fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
-    anyhow!("plotting failed: {e}")
 }
 
 /// The data range of one axis, padded so curves do not touch the frame.
@@ -165,7 +134,7 @@ fn axis_range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
 fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     area: &DrawingArea<DB, plotters::coord::Shift>,
-) -> anyhow::Result<()> {
+) -> io::Result<()> {
     let xs = axis_range(
         panel
             .series
@@ -182,7 +151,7 @@ fn draw_panel<DB: DrawingBackend>(
     );
     let mut builder = ChartBuilder::on(area);
     builder
-        .caption(&panel.title, ("sans-serif", 20))
+        .caption(&panel.title, (FONT, 20))
         .margin(12)
         .x_label_area_size(42)
         .y_label_area_size(70);
@@ -194,8 +163,8 @@ fn draw_panel<DB: DrawingBackend>(
                 .configure_mesh()
                 .x_desc(panel.x_label.as_str())
                 .y_desc(panel.y_label.as_str())
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 16))
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
                 .light_line_style(RGBColor(235, 235, 235))
                 .x_label_formatter(&|v| tick(*v))
                 .y_label_formatter(&|v| tick(*v))
@@ -251,7 +220,7 @@ fn draw_panel<DB: DrawingBackend>(
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
-                .label_font(("sans-serif", 13))
+                .label_font((FONT, 13))
                 .position(match panel.legend {
                     Legend::LowerRight => SeriesLabelPosition::LowerRight,
                     Legend::UpperRight => SeriesLabelPosition::UpperRight,
@@ -315,14 +284,17 @@ pub struct HeatMap {
 
 /// Draws heat maps side by side over the unit square with a shared colour scale
 /// `[0, vmax]` and a colour bar on the right.
+///
+/// # Errors
+/// If drawing fails.
 pub fn heat_maps(
     maps: &[HeatMap],
     x_label: &str,
     y_label: &str,
     vmax: f64,
     panel_size: (u32, u32),
-) -> anyhow::Result<Rgb> {
-    register_font()?;
+) -> io::Result<Rgb> {
+    register_shipped_font()?;
     let bar = 110u32;
     let (w, h) = (panel_size.0 * maps.len() as u32 + bar, panel_size.1);
     let mut pixels = vec![255u8; 3 * w as usize * h as usize];
@@ -333,7 +305,7 @@ pub fn heat_maps(
         let areas = maps_area.split_evenly((1, maps.len().max(1)));
         for (map, area) in maps.iter().zip(areas.iter()) {
             let mut chart = ChartBuilder::on(area)
-                .caption(&map.title, ("sans-serif", 20))
+                .caption(&map.title, (FONT, 20))
                 .margin(12)
                 .x_label_area_size(42)
                 .y_label_area_size(50)
@@ -344,8 +316,8 @@ pub fn heat_maps(
                 .disable_mesh()
                 .x_desc(x_label)
                 .y_desc(y_label)
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 16))
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
                 .draw()
                 .map_err(plot_error)?;
             let n = map.n.max(2);
@@ -376,7 +348,7 @@ pub fn heat_maps(
             .disable_mesh()
             .disable_x_axis()
             .y_desc("bits")
-            .label_style(("sans-serif", 14))
+            .label_style((FONT, 14))
             .draw()
             .map_err(plot_error)?;
         let steps = 100;

@@ -1,0 +1,67 @@
+//! Every picture emslam draws that is not a raster map: line charts and heat maps
+//! for the paper's figures ([`charts`]), the stacked per-update panels of
+//! `uncertainty.png` ([`steps`]), drawn with `plotters` into an in-memory RGB
+//! buffer ([`Rgb`]) that is written with [`crate::mapimage::write_png_rgb`], so a
+//! picture appears atomically like every other output.
+//!
+//! Text is set in DejaVu Sans, shipped once in `assets/` with its licence and
+//! compiled in: plotting needs no system fonts, so it works headless and in CI.
+//!
+//! The data is plain numbers, so this module knows nothing of particle filters;
+//! the callers decide what goes in which panel.
+
+pub mod charts;
+pub mod steps;
+
+use std::io;
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::style::{FontStyle, register_font};
+
+pub use steps::{Panel, StepPlot, render_rgb, write_png};
+
+/// Font family name the shipped font is registered under.
+pub const FONT: &str = "sans-serif";
+
+/// DejaVu Sans (Bitstream Vera licence, see `assets/DejaVuSans-LICENSE.txt`).
+pub static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+/// Registers the shipped font as [`FONT`] (once; later calls return at once).
+///
+/// # Errors
+/// When the font does not parse (never, for the file in the repository).
+pub fn register_shipped_font() -> io::Result<()> {
+    static READY: OnceLock<bool> = OnceLock::new();
+    if *READY.get_or_init(|| register_font(FONT, FontStyle::Normal, DEJAVU_SANS).is_ok()) {
+        Ok(())
+    } else {
+        Err(plot_error("the shipped DejaVu Sans font does not parse"))
+    }
+}
+
+/// A drawing error as an I/O error (so it travels with the file it was for).
+pub fn plot_error(e: impl std::fmt::Display) -> io::Error {
+    io::Error::other(format!("cannot draw the plot: {e}"))
+}
+
+/// An RGB image, 3 bytes per pixel, row 0 at the top.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Rgb {
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// `3 · width · height` bytes.
+    pub pixels: Vec<u8>,
+}
+
+impl Rgb {
+    /// Writes the image as a PNG at `path`, atomically.
+    ///
+    /// # Errors
+    /// I/O errors, or a buffer whose size does not match the dimensions.
+    pub fn write_png(&self, path: &Path) -> io::Result<()> {
+        crate::mapimage::write_png_rgb(path, self.width, self.height, &self.pixels)
+    }
+}

@@ -5,7 +5,7 @@
 //! log back and maps it with the particle filter as `emslam map` does, then scores
 //! the result against the truth: odometry drift at the end of the first lap, the
 //! absolute trajectory error of the raw odometry and of the filter, and the map's
-//! cells that contradict the world (see [`crate::mapscore`]). Everything lands in
+//! cells that contradict the world (see [`emslam_experiments::mapscore`]). Everything lands in
 //! one directory with a short `report.txt`.
 
 use std::path::{Path, PathBuf};
@@ -23,12 +23,12 @@ use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_sim::{Scenario, simulate_in};
 use emslam_slam::{MappingSession, RbpfConfig};
 
-use crate::eval::{DEFAULT_TOLERANCE_CELLS, ate, score_with};
-use crate::mapscore::MapScore;
-use crate::simulate::{
+use crate::util::ensure_dir;
+use emslam_experiments::evaluation::{DEFAULT_TOLERANCE_CELLS, ate, score_with};
+use emslam_experiments::mapscore::MapScore;
+use emslam_experiments::simulation::{
     LapEnd, drift_at_lap_end, lap_length, truth_path, world_and_start, write_log, write_truth,
 };
-use crate::util::ensure_dir;
 
 /// Arguments of `emslam demo`.
 #[derive(Args, Debug)]

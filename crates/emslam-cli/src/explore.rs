@@ -4,8 +4,8 @@
 //! decision, scored against the world like `emslam demo`.
 //!
 //! The algorithms are in `emslam-explore`; this module parses flags into its
-//! configuration, writes the files and scores the result ([`score`], shared with
-//! `emslam figure exploration`).
+//! configuration, writes the files and reports; the scoring is
+//! [`emslam_experiments::explore`]'s, shared with `emslam figure exploration`.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -15,18 +15,13 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
-use emslam_core::Pose2;
-use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
-use emslam_explore::{Decision, Exploration, ExploreConfig, Policy, Setup, explore};
+use emslam_experiments::explore::{Scored, filter_config, run_scored, setup, trajectories};
+use emslam_experiments::simulation::{load_scenario, world_and_start};
+use emslam_explore::{ExploreConfig, Policy};
 use emslam_io::mapimage;
 use emslam_io::trajectory::{Stamped, write_trajectory};
-use emslam_sim::{Scenario, World};
-use emslam_slam::RbpfConfig;
 use emslam_slam::uncertainty::{UncertaintyConfig, measure_with_map};
 
-use crate::eval::{DEFAULT_TOLERANCE_CELLS, ate, score_with};
-use crate::mapscore::MapScore;
-use crate::simulate::{load_scenario, world_and_start};
 use crate::util::{ensure_dir, write_json};
 
 /// The policies, as flags.
@@ -102,129 +97,6 @@ pub struct ExploreArgs {
     /// Nothing on the terminal but errors.
     #[arg(long, short)]
     pub quiet: bool,
-}
-
-/// One exploration with its scores.
-pub struct Scored {
-    /// The run.
-    pub exploration: Exploration,
-    /// The most likely map against the world.
-    pub map: MapScore,
-    /// Its trajectory against the truth (best rigid alignment).
-    pub ate: AbsoluteTrajectoryErrors,
-    /// Ground-truth returns to places left ≥ 30 m of travel earlier.
-    pub true_revisits: usize,
-    /// Wall time, seconds.
-    pub wall_s: f64,
-}
-
-/// The filter of an exploration: the defaults with `particles`, `resolution`, `seed`.
-pub fn filter_config(particles: usize, resolution: f64, seed: u64) -> anyhow::Result<RbpfConfig> {
-    let mut c = RbpfConfig {
-        particles,
-        seed,
-        ..RbpfConfig::default()
-    };
-    c.grid.resolution = resolution;
-    c.validate().context("invalid filter parameters")?;
-    Ok(c)
-}
-
-/// The estimate and the truth per scan, stamped.
-pub fn trajectories(e: &Exploration) -> (Vec<Stamped>, Vec<Stamped>) {
-    let estimate = e
-        .steps
-        .iter()
-        .zip(e.session.corrected_trajectory())
-        .map(|(s, pose)| Stamped {
-            timestamp: s.timestamp,
-            pose,
-        })
-        .collect();
-    let truth = e
-        .steps
-        .iter()
-        .map(|s| Stamped {
-            timestamp: s.timestamp,
-            pose: s.world_from_robot,
-        })
-        .collect();
-    (estimate, truth)
-}
-
-/// The simulator and filter set-up of one exploration of `world`.
-pub fn setup<'a>(
-    world: &'a World,
-    start: Pose2,
-    scenario: &Scenario,
-    filter: RbpfConfig,
-    config: &ExploreConfig,
-    policy: Policy,
-    seed: u64,
-) -> Setup<'a> {
-    Setup {
-        world,
-        start,
-        laser: scenario.laser.clone(),
-        odometry: scenario.odometry,
-        robot: scenario.robot.clone(),
-        filter,
-        explore: config.clone(),
-        policy,
-        seed,
-        keep_maps: 0,
-    }
-}
-
-/// Runs one exploration and scores it; with `pictures`, writes a picture per
-/// decision there.
-pub fn run_scored(mut setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Result<Scored> {
-    let started = Instant::now();
-    setup.keep_maps = if pictures.is_some() { 2 } else { 0 };
-    let mut observer =
-        |d: &Decision, f: &emslam_slam::Rbpf| -> Result<(), emslam_explore::ExploreError> {
-            if let Some(dir) = pictures {
-                let path = dir.join(format!("decision_{:03}.png", d.index));
-                crate::explore_picture::write(&path, d, f)
-                    .map_err(|e| emslam_explore::ExploreError::Observer(format!("{e:#}")))?;
-            }
-            Ok(())
-        };
-    let exploration = explore(&setup, &mut observer)?;
-    score(setup.world, setup.start, exploration, started)
-}
-
-/// Scores a finished exploration against its world.
-pub fn score(
-    world: &World,
-    start: Pose2,
-    exploration: Exploration,
-    started: Instant,
-) -> anyhow::Result<Scored> {
-    let best = exploration
-        .session
-        .filter()
-        .best()
-        .context("the exploration processed no scan")?;
-    let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
-    let map = score_with(
-        &image,
-        world,
-        start,
-        Pose2::IDENTITY,
-        DEFAULT_TOLERANCE_CELLS,
-        None,
-    )?;
-    let (estimate, truth) = trajectories(&exploration);
-    let ate = ate(&estimate, &truth, Alignment::BestRigid)?;
-    let true_revisits = exploration.as_run().loop_closures(30.0, 2.0).events.len();
-    Ok(Scored {
-        exploration,
-        map,
-        ate,
-        true_revisits,
-        wall_s: started.elapsed().as_secs_f64(),
-    })
 }
 
 /// The exploration configuration: defaults (or the file), then the flags.

@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use super::{FONT, Rgb, plot_error, register_shipped_font};
 
 /// Colours for successive series (colour-blind-safe Okabe–Ito palette).
-const PALETTE: [RGBColor; 7] = [
+pub(crate) const PALETTE: [RGBColor; 7] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(0, 158, 115),

@@ -10,6 +10,7 @@
 //! The data is plain numbers, so this module knows nothing of particle filters;
 //! the callers decide what goes in which panel.
 
+pub mod canvas;
 pub mod charts;
 pub mod steps;
 
@@ -19,6 +20,7 @@ use std::sync::OnceLock;
 
 use plotters::style::{FontStyle, register_font};
 
+pub use canvas::{Area, BarChart, BarSeries, Canvas};
 pub use steps::{Panel, StepPlot, render_rgb, write_png};
 
 /// Font family name the shipped font is registered under.

@@ -34,8 +34,9 @@ use emslam_slam::uncertainty::{
 };
 use emslam_slam::{MappingSession, RbpfConfig};
 
-use crate::eval::ate;
-use crate::simulate::{truth_of, world_and_start};
+use crate::Progress;
+use crate::evaluation::ate;
+use crate::simulation::{truth_of, world_and_start};
 
 /// A true revisit is a return within this distance of a place left at least
 /// [`REVISIT_SEPARATION_M`] of travel earlier (the sim's ground truth).
@@ -165,7 +166,8 @@ struct Input {
 }
 
 /// Runs the ensemble on the simulated `loop` world.
-pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
+/// Reports one line per finished realization through `progress`.
+pub fn simulated(spec: &EnsembleSpec, progress: Progress<'_>) -> anyhow::Result<Ensemble> {
     anyhow::ensure!(spec.runs >= 1, "--runs must be at least 1");
     let mut base = Scenario::builtin("loop").context("the built-in loop scenario")?;
     base.path.laps = spec.laps;
@@ -226,12 +228,12 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
                 (spec.snapshots && r == 0).then(|| snapshot_moments(&closures_m, total_m));
             realize(
                 seed,
-                &spec.filter,
+                spec,
                 &inputs,
                 Some(&truth),
                 moments.as_deref(),
                 region,
-                spec.local_emmi,
+                progress,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -244,10 +246,12 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
 }
 
 /// Runs the ensemble on a CARMEN log; revisits from `relations` when given.
+/// Reports one line per finished realization through `progress`.
 pub fn on_log(
     spec: &EnsembleSpec,
     log: &Path,
     relations: Option<&Path>,
+    progress: Progress<'_>,
 ) -> anyhow::Result<Ensemble> {
     anyhow::ensure!(spec.runs >= 1, "--runs must be at least 1");
     let data = read_log(
@@ -296,12 +300,12 @@ pub fn on_log(
                 (spec.snapshots && r == 0).then(|| snapshot_moments(&closures_m, total_m));
             realize(
                 spec.seed + r as u64,
-                &spec.filter,
+                spec,
                 &inputs,
                 None,
                 moments.as_deref(),
                 JointMapRegion::AllocatedTiles,
-                spec.local_emmi,
+                progress,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -361,17 +365,18 @@ fn snapshot_moments(closures_m: &[f64], total_m: f64) -> Vec<(String, f64)> {
 /// One realization: the filter over `inputs` with measures at every update.
 fn realize(
     seed: u64,
-    filter: &RbpfConfig,
+    spec: &EnsembleSpec,
     inputs: &[Input],
     truth: Option<&[Stamped]>,
     moments: Option<&[(String, f64)]>,
     joint_map_region: JointMapRegion,
-    with_local: bool,
+    progress: Progress<'_>,
 ) -> anyhow::Result<Realization> {
     let started = Instant::now();
+    let with_local = spec.local_emmi;
     let config = RbpfConfig {
         seed,
-        ..filter.clone()
+        ..spec.filter.clone()
     };
     config.validate().context("invalid parameters")?;
     let measures_config = UncertaintyConfig {
@@ -457,10 +462,10 @@ fn realize(
         None => None,
     };
     let seconds = started.elapsed().as_secs_f64();
-    eprintln!(
+    progress(&format!(
         "realization seed {seed}: {} updates in {seconds:.1} s",
         samples.len()
-    );
+    ));
     Ok(Realization {
         seed,
         samples,

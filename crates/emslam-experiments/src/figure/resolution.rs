@@ -168,6 +168,8 @@ pub fn relative_change_percent(
     Some(100.0 * (at(a)? - at(b)?).abs() / at(b)?)
 }
 
+/// Computes the figure and writes resolution.csv and resolution.png; returns the
+/// summary text.
 pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
     let rows = compute(seed)?;
     let lines: Vec<String> = rows

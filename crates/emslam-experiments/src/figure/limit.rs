@@ -66,6 +66,8 @@ pub fn compute() -> Vec<LimitCase> {
         .collect()
 }
 
+/// Computes the figure and writes limit.csv and limit.png; returns the summary
+/// text.
 pub fn run(out: &Output) -> anyhow::Result<String> {
     let cases = compute();
     let mut rows = Vec::new();

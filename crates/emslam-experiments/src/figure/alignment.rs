@@ -174,6 +174,8 @@ pub fn compute(seed: u64) -> anyhow::Result<Vec<AlignmentRow>> {
     Ok(rows)
 }
 
+/// Computes the figure and writes alignment.csv and alignment.png; returns the
+/// summary text.
 pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
     let rows = compute(seed)?;
     let lines: Vec<String> = rows

@@ -43,6 +43,8 @@ pub fn compute(n: usize) -> Vec<ConsistencyTerms> {
         .collect()
 }
 
+/// Computes the figure and writes consistency.csv and consistency.png; returns the
+/// summary text.
 pub fn run(out: &Output) -> anyhow::Result<String> {
     let data = compute(SAMPLES);
     let rows: Vec<String> = data

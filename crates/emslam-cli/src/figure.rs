@@ -1,25 +1,22 @@
-//! `emslam figure NAME`: the paper's experiments, each as a PNG plot and the CSV
-//! behind it, written atomically into `--out`.
-//!
-//! Each figure is a pure computation (`compute`, returning the table) and a writer;
-//! the computations call the libraries (`emslam_core::limit`, grids, information
-//! measures, the simulator) and nothing here is an algorithm of its own.
+//! `emslam figure NAME`: the paper's experiments (computed and drawn by
+//! [`emslam_experiments::figure`]), each as a PNG plot and the CSV behind it,
+//! written atomically into `--out`.
 
-mod alignment;
-mod consistency;
-mod detection;
-mod ensemble;
-mod exploration;
-mod limit;
-mod loops;
-mod resolution;
-
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+
+use emslam_experiments::figure::{
+    Figure, Output, alignment, consistency, detection, ensemble, exploration, limit, loops,
+    resolution,
+};
+
+/// Progress of long figures, one line each on stderr.
+fn progress(line: &str) {
+    eprintln!("{line}");
+}
 
 /// Arguments of `emslam figure`.
 #[derive(Args, Debug)]
@@ -82,16 +79,20 @@ enum FigureName {
 }
 
 impl FigureName {
-    fn stem(self) -> &'static str {
+    fn figure(self) -> Figure {
         match self {
-            FigureName::Consistency => "consistency",
-            FigureName::Limit => "limit",
-            FigureName::Resolution => "resolution",
-            FigureName::Alignment => "alignment",
-            FigureName::Loop => "loop",
-            FigureName::Detection => "detection",
-            FigureName::Exploration => "exploration",
+            FigureName::Consistency => Figure::Consistency,
+            FigureName::Limit => Figure::Limit,
+            FigureName::Resolution => Figure::Resolution,
+            FigureName::Alignment => Figure::Alignment,
+            FigureName::Loop => Figure::Loop,
+            FigureName::Detection => Figure::Detection,
+            FigureName::Exploration => Figure::Exploration,
         }
+    }
+
+    fn stem(self) -> &'static str {
+        self.figure().stem()
     }
 }
 
@@ -142,7 +143,7 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
                 detection::run(&out, &ensemble, seconds)?
             }
         }
-        FigureName::Exploration => exploration::run(&out, args.seed, args.runs)?,
+        FigureName::Exploration => exploration::run(&out, args.seed, args.runs, &progress)?,
     };
     println!("{summary}");
     println!(
@@ -172,38 +173,7 @@ fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
         local_emmi: args.name == FigureName::Detection,
     };
     match &args.log {
-        Some(log) => ensemble::on_log(&spec, log, args.relations.as_deref()),
-        None => ensemble::simulated(&spec),
-    }
-}
-
-/// Where one figure's files go.
-struct Output<'a> {
-    dir: &'a Path,
-    stem: &'a str,
-}
-
-impl Output<'_> {
-    fn path(&self, ext: &str) -> PathBuf {
-        self.dir.join(format!("{}.{ext}", self.stem))
-    }
-
-    /// Writes the CSV: a header line and one line per row.
-    fn csv(&self, header: &str, rows: &[String]) -> anyhow::Result<()> {
-        let path = self.path("csv");
-        emslam_io::write_atomically(&path, |w| {
-            writeln!(w, "{header}")?;
-            for r in rows {
-                writeln!(w, "{r}")?;
-            }
-            Ok(())
-        })
-        .with_context(|| format!("cannot write {}", path.display()))
-    }
-
-    fn png(&self, image: &emslam_io::plot::Rgb) -> anyhow::Result<()> {
-        let path = self.path("png");
-        emslam_io::mapimage::write_png_rgb(&path, image.width, image.height, &image.pixels)
-            .with_context(|| format!("cannot write {}", path.display()))
+        Some(log) => ensemble::on_log(&spec, log, args.relations.as_deref(), &progress),
+        None => ensemble::simulated(&spec, &progress),
     }
 }

@@ -14,9 +14,10 @@ use emslam_explore::{ExploreConfig, Policy};
 use emslam_io::mapimage::{FREE_PIXEL, OCCUPIED_PIXEL};
 
 use super::Output;
+use crate::Progress;
 use crate::explore::{Scored, filter_config, run_scored, setup};
 use crate::mapscore::{WorldTruth, rasterise_world};
-use crate::simulate::{load_scenario, world_and_start};
+use crate::simulation::{load_scenario, world_and_start};
 use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
 
 /// Seeds per policy unless told otherwise.
@@ -39,8 +40,13 @@ pub struct RunRow {
     pub coverage: Vec<(f64, f64)>,
 }
 
-/// Runs every policy for `runs` seeds from `first_seed`.
-pub fn compute(first_seed: u64, runs: usize) -> anyhow::Result<(Vec<RunRow>, f64)> {
+/// Runs every policy for `runs` seeds from `first_seed`, reporting each finished
+/// run through `progress`.
+pub fn compute(
+    first_seed: u64,
+    runs: usize,
+    progress: Progress<'_>,
+) -> anyhow::Result<(Vec<RunRow>, f64)> {
     anyhow::ensure!(
         (1..=1000).contains(&runs),
         "runs must be in 1..=1000, got {runs}"
@@ -76,14 +82,14 @@ pub fn compute(first_seed: u64, runs: usize) -> anyhow::Result<(Vec<RunRow>, f64
                 .iter()
                 .map(|c| (c.distance_m, c.observed_m2 / world_area))
                 .collect();
-            eprintln!(
+            progress(&format!(
                 "exploration: {} seed {seed}: {:.0} m, map error {:.3} %, ATE {:.3} m, {:.0} s",
                 policy.name(),
                 scored.exploration.distance_m(),
                 100.0 * scored.map.error_rate(),
                 scored.ate.translation_m.rms,
                 scored.wall_s
-            );
+            ));
             rows.push(RunRow {
                 policy,
                 seed,
@@ -104,9 +110,14 @@ fn coverage_at(c: &[(f64, f64)], d: f64) -> f64 {
 }
 
 /// Runs the figure with `runs` seeds (default [`DEFAULT_RUNS`]).
-pub fn run(out: &Output, seed: u64, runs: Option<usize>) -> anyhow::Result<String> {
+pub fn run(
+    out: &Output,
+    seed: u64,
+    runs: Option<usize>,
+    progress: Progress<'_>,
+) -> anyhow::Result<String> {
     let runs = runs.unwrap_or(DEFAULT_RUNS);
-    let (rows, world_area) = compute(seed, runs)?;
+    let (rows, world_area) = compute(seed, runs, progress)?;
     let mut csv = Vec::new();
     for r in &rows {
         let s = &r.scored;

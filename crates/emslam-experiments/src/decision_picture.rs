@@ -1,0 +1,175 @@
+//! The picture of one exploration decision, laid out like a row of the paper's
+//! Fig. 9: the most likely map with every candidate path and its numbered target
+//! (the chosen path in red, loop-closing targets in green, frontiers in blue), a
+//! bar chart of both utilities per candidate, and the expected maps predicted for
+//! the best target of each utility.
+
+use std::path::Path;
+
+use anyhow::Context;
+
+use emslam_explore::{Decision, TargetKind};
+use emslam_io::mapimage::{self, MapImage};
+use emslam_io::plot::{Area, BarChart, BarSeries, Canvas, Rgb};
+use emslam_slam::Rbpf;
+
+const WIDTH: usize = 1400;
+const HEIGHT: usize = 900;
+/// The map panel's size, pixels.
+const MAP_BOX: (usize, usize) = (800, 600);
+
+fn gray_to_rgb(img: &MapImage) -> Rgb {
+    Rgb {
+        width: img.width,
+        height: img.height,
+        pixels: img.pixels.iter().flat_map(|&v| [v, v, v]).collect(),
+    }
+}
+
+/// The picture of decision `d`, made on `filter`.
+pub fn render(d: &Decision, filter: &Rbpf) -> anyhow::Result<Rgb> {
+    let best = filter.best().context("the filter has no particle")?;
+    let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
+    let mut map_rgb = mapimage::rgb_from_image(&image);
+    for (i, c) in d.candidates.iter().enumerate() {
+        if d.chosen != Some(i) {
+            let color = match c.candidate.kind {
+                TargetKind::Frontier => [90, 140, 230],
+                TargetKind::LoopClosing => [40, 170, 40],
+            };
+            mapimage::draw_polyline(&mut map_rgb, &image, &c.candidate.path.points, color);
+        }
+    }
+    if let Some(c) = d.chosen.and_then(|i| d.candidates.get(i)) {
+        mapimage::draw_polyline(
+            &mut map_rgb,
+            &image,
+            &c.candidate.path.points,
+            [220, 30, 30],
+        );
+    }
+    let mut canvas = Canvas::new(WIDTH, HEIGHT)?;
+    let scale = canvas.paste(
+        &Rgb {
+            width: image.width,
+            height: image.height,
+            pixels: map_rgb,
+        },
+        Area {
+            x: 0,
+            y: 30,
+            width: MAP_BOX.0,
+            height: MAP_BOX.1 - 30,
+        },
+    );
+    let to_pixel = |p: [f64; 2]| -> (i32, i32) {
+        let col = (p[0] - image.origin[0]) / image.resolution * scale;
+        let row = (image.height as f64 - (p[1] - image.origin[1]) / image.resolution) * scale;
+        (col as i32, row as i32 + 30)
+    };
+
+    // Predicted EMs of the best target of each utility.
+    let ranking_emi = d.ranking(true);
+    let ranking_joint = d.ranking(false);
+    let predicted = [
+        ("EMI", ranking_emi.first().copied()),
+        ("joint entropy", ranking_joint.first().copied()),
+    ];
+    let mut em_titles = Vec::new();
+    for (k, (name, idx)) in predicted.iter().enumerate() {
+        let Some(i) = *idx else { continue };
+        let Some(em) = d.candidates[i].predicted_em.as_ref() else {
+            continue;
+        };
+        let Some(img) = mapimage::image_from_expected_map(em, 5) else {
+            continue;
+        };
+        let x0 = k * WIDTH / 2;
+        canvas.paste(
+            &gray_to_rgb(&img),
+            Area {
+                x: x0 + 10,
+                y: MAP_BOX.1 + 30,
+                width: WIDTH / 2 - 20,
+                height: HEIGHT - MAP_BOX.1 - 35,
+            },
+        );
+        em_titles.push((x0 + 10, format!("predicted EM after #{i} (best by {name})")));
+    }
+
+    let title = format!(
+        "decision {} ({} policy): {} candidates, chosen #{}",
+        d.index,
+        d.policy.name(),
+        d.candidates.len(),
+        d.chosen.map_or("none".to_string(), |c| c.to_string())
+    );
+    canvas.text(&title, (10, 5), 20.0, [0, 0, 0])?;
+    for (i, c) in d.candidates.iter().enumerate() {
+        let (x, y) = to_pixel(c.candidate.target);
+        let color = if d.chosen == Some(i) {
+            [200, 0, 0]
+        } else {
+            [0, 0, 0]
+        };
+        canvas.dot((x, y), 3, color)?;
+        canvas.text(&format!("{i}"), (x + 4, y - 14), 14.0, color)?;
+    }
+    for (x, t) in em_titles {
+        canvas.text(&t, (x as i32, MAP_BOX.1 as i32 + 8), 16.0, [0, 0, 0])?;
+    }
+
+    // Without predictions (frontier policy) the chart shows what chose: lengths.
+    let predicted = d.candidates.iter().any(|c| c.emi_utility.is_finite());
+    let chart = if predicted {
+        BarChart {
+            caption: "utility = gain − α·length (bits): EMI blue, joint entropy orange".into(),
+            x_label: "candidate #".into(),
+            y_label: String::new(),
+            series: vec![
+                BarSeries {
+                    label: String::new(),
+                    values: d.candidates.iter().map(|c| c.emi_utility).collect(),
+                    color: 0,
+                },
+                BarSeries {
+                    label: String::new(),
+                    values: d.candidates.iter().map(|c| c.joint_utility).collect(),
+                    color: 1,
+                },
+            ],
+        }
+    } else {
+        BarChart {
+            caption: "path length (m): the nearest frontier is chosen".into(),
+            x_label: "candidate #".into(),
+            y_label: String::new(),
+            series: vec![BarSeries {
+                label: String::new(),
+                values: d
+                    .candidates
+                    .iter()
+                    .map(|c| c.candidate.path.length_m)
+                    .collect(),
+                color: 0,
+            }],
+        }
+    };
+    canvas.bar_chart(
+        Area {
+            x: MAP_BOX.0,
+            y: 0,
+            width: WIDTH - MAP_BOX.0,
+            height: MAP_BOX.1,
+        },
+        &chart,
+    )?;
+    Ok(canvas.into_rgb())
+}
+
+/// Writes the picture of decision `d`, made on `filter`, to `path`.
+pub fn write(path: &Path, d: &Decision, filter: &Rbpf) -> anyhow::Result<()> {
+    render(d, filter)?
+        .write_png(path)
+        .with_context(|| format!("cannot write {}", path.display()))
+}

@@ -1,0 +1,201 @@
+//! A free-form picture: images pasted into boxes, text, dots and bar charts placed
+//! in pixels — for composite pictures such as an exploration decision (a map with
+//! numbered targets beside a chart of their utilities).
+
+use std::io;
+
+use plotters::prelude::*;
+
+use super::charts::PALETTE;
+use super::{FONT, Rgb, plot_error, register_shipped_font};
+
+/// A white RGB picture to draw on.
+pub struct Canvas {
+    rgb: Rgb,
+}
+
+/// A rectangle of a [`Canvas`], pixels: left, top, width, height.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Area {
+    /// Left edge.
+    pub x: usize,
+    /// Top edge.
+    pub y: usize,
+    /// Width.
+    pub width: usize,
+    /// Height.
+    pub height: usize,
+}
+
+/// Bars side by side per category (candidate 0, 1, …), one colour per series.
+#[derive(Clone, Debug)]
+pub struct BarChart {
+    /// Title above the chart.
+    pub caption: String,
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// The series; a non-finite value draws no bar.
+    pub series: Vec<BarSeries>,
+}
+
+/// One series of a [`BarChart`].
+#[derive(Clone, Debug)]
+pub struct BarSeries {
+    /// Legend text (empty: no legend entry).
+    pub label: String,
+    /// One value per category.
+    pub values: Vec<f64>,
+    /// Index into the palette.
+    pub color: usize,
+}
+
+impl Canvas {
+    /// A white canvas of `width` × `height` pixels.
+    ///
+    /// # Errors
+    /// When the shipped font does not load.
+    pub fn new(width: usize, height: usize) -> io::Result<Canvas> {
+        register_shipped_font()?;
+        Ok(Canvas {
+            rgb: Rgb {
+                width,
+                height,
+                pixels: vec![255; 3 * width * height],
+            },
+        })
+    }
+
+    /// The picture drawn so far.
+    pub fn into_rgb(self) -> Rgb {
+        self.rgb
+    }
+
+    /// Pastes `image`, scaled by nearest neighbour to fit `area` with its aspect
+    /// ratio kept, at the area's top left corner; returns the scale (pixels of the
+    /// canvas per pixel of the image).
+    pub fn paste(&mut self, image: &Rgb, area: Area) -> f64 {
+        let (w, h) = (image.width, image.height);
+        if w == 0 || h == 0 {
+            return 1.0;
+        }
+        let s = (area.width as f64 / w as f64).min(area.height as f64 / h as f64);
+        let (tw, th) = ((w as f64 * s) as usize, (h as f64 * s) as usize);
+        let (cw, ch) = (self.rgb.width, self.rgb.height);
+        for row in 0..th.min(area.height) {
+            let src_row = ((row as f64 / s) as usize).min(h - 1);
+            for col in 0..tw.min(area.width) {
+                let src_col = ((col as f64 / s) as usize).min(w - 1);
+                let (dx, dy) = (area.x + col, area.y + row);
+                if dx >= cw || dy >= ch {
+                    continue;
+                }
+                let d = (dy * cw + dx) * 3;
+                let src = (src_row * w + src_col) * 3;
+                self.rgb.pixels[d..d + 3].copy_from_slice(&image.pixels[src..src + 3]);
+            }
+        }
+        s
+    }
+
+    fn with_root<F>(&mut self, f: F) -> io::Result<()>
+    where
+        F: FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> io::Result<()>,
+    {
+        let size = (self.rgb.width as u32, self.rgb.height as u32);
+        let root = BitMapBackend::with_buffer(&mut self.rgb.pixels, size).into_drawing_area();
+        f(&root)?;
+        root.present().map_err(plot_error)
+    }
+
+    /// Text of `size` pixels with its top left corner at `at`.
+    ///
+    /// # Errors
+    /// If drawing fails.
+    pub fn text(&mut self, text: &str, at: (i32, i32), size: f64, rgb: [u8; 3]) -> io::Result<()> {
+        self.with_root(|root| {
+            let color = RGBColor(rgb[0], rgb[1], rgb[2]);
+            root.draw(&Text::new(text, at, (FONT, size).into_font().color(&color)))
+                .map_err(plot_error)
+        })
+    }
+
+    /// A filled dot of `radius` pixels centred at `at`.
+    ///
+    /// # Errors
+    /// If drawing fails.
+    pub fn dot(&mut self, at: (i32, i32), radius: u32, rgb: [u8; 3]) -> io::Result<()> {
+        self.with_root(|root| {
+            let color = RGBColor(rgb[0], rgb[1], rgb[2]);
+            root.draw(&Circle::new(at, radius, color.filled()))
+                .map_err(plot_error)
+        })
+    }
+
+    /// A bar chart in `area`, with zero included in the value axis.
+    ///
+    /// # Errors
+    /// If drawing fails.
+    pub fn bar_chart(&mut self, area: Area, chart: &BarChart) -> io::Result<()> {
+        self.with_root(|root| {
+            let sub = root.clone().shrink(
+                (area.x as u32, area.y as u32),
+                (area.width as u32, area.height as u32),
+            );
+            draw_bars(&sub, chart)
+        })
+    }
+}
+
+fn draw_bars<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    chart: &BarChart,
+) -> io::Result<()> {
+    let n = chart
+        .series
+        .iter()
+        .map(|s| s.values.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    let finite = chart
+        .series
+        .iter()
+        .flat_map(|s| s.values.iter().copied())
+        .filter(|v| v.is_finite());
+    let (lo, hi) = finite.fold((0.0f64, 0.0f64), |(l, h), v| (l.min(v), h.max(v)));
+    let pad = 0.05 * (hi - lo).max(1.0);
+    let mut c = ChartBuilder::on(area)
+        .caption(&chart.caption, (FONT, 15))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), (lo - pad)..(hi + pad))
+        .map_err(plot_error)?;
+    c.configure_mesh()
+        .disable_x_mesh()
+        .x_desc(chart.x_label.as_str())
+        .y_desc(chart.y_label.as_str())
+        .x_labels(n.min(25))
+        .x_label_formatter(&|v| format!("{}", v.round() as i64))
+        .draw()
+        .map_err(plot_error)?;
+    let k = chart.series.len().max(1) as f64;
+    let width = 0.8 / k;
+    for (j, s) in chart.series.iter().enumerate() {
+        let color = PALETTE[s.color % PALETTE.len()];
+        for (i, &v) in s.values.iter().enumerate() {
+            if !v.is_finite() {
+                continue;
+            }
+            let x0 = i as f64 - 0.4 + j as f64 * width;
+            c.draw_series(std::iter::once(Rectangle::new(
+                [(x0, 0.0), (x0 + width, v)],
+                color.filled(),
+            )))
+            .map_err(plot_error)?;
+        }
+    }
+    Ok(())
+}

@@ -18,9 +18,9 @@ use std::time::Instant;
 use anyhow::Context;
 use serde_json::json;
 
+use emslam_experiments::uncertainty_plot;
 use emslam_io::carmen::LaserReading;
 use emslam_io::mapimage;
-use emslam_io::plot::{self, Panel, StepPlot};
 use emslam_slam::detect::{ClosureFlags, DetectorsConfig, LoopClosureDetectors};
 use emslam_slam::uncertainty::{StepMeasures, UncertaintyConfig, measure, measure_with_map};
 use emslam_slam::{Rbpf, StepReport};
@@ -52,6 +52,7 @@ pub struct MetricsRecorder {
     detectors: LoopClosureDetectors,
     rows: Vec<Row>,
     resampling_updates: Vec<usize>,
+    resampling_distances_m: Vec<f64>,
     distance_m: f64,
     previous_odometry: Option<[f64; 2]>,
     measure_s: f64,
@@ -73,6 +74,7 @@ impl MetricsRecorder {
                 .expect("the default detectors are valid"),
             rows: Vec::new(),
             resampling_updates: Vec::new(),
+            resampling_distances_m: Vec::new(),
             distance_m: 0.0,
             previous_odometry: None,
             measure_s: 0.0,
@@ -106,6 +108,7 @@ impl MetricsRecorder {
         };
         if report.resampled {
             self.resampling_updates.push(update);
+            self.resampling_distances_m.push(self.distance_m);
         }
         let due = |k: usize| k > 0 && update % k == 0;
         let (row_due, snapshot_due) = (due(self.every), due(self.snapshots));
@@ -253,63 +256,30 @@ impl MetricsRecorder {
     }
 
     fn write_plot(&self) -> anyhow::Result<()> {
-        let x: Vec<f64> = self.rows.iter().map(|r| r.update as f64).collect();
-        let column = |f: fn(&StepMeasures) -> f64| -> Vec<f64> {
-            self.rows.iter().map(|r| f(&r.measures)).collect()
-        };
-        let (emmi, joint, n_eff, area) = (
-            column(|m| m.emmi),
-            column(|m| m.joint_entropy_nats),
-            column(|m| m.n_eff),
-            column(|m| m.particle_area_m2),
-        );
-        let markers: Vec<f64> = self.resampling_updates.iter().map(|&u| u as f64).collect();
-        let events = |f: fn(&ClosureFlags) -> bool| -> Vec<f64> {
+        let column = |f: fn(&Row) -> f64| -> Vec<f64> { self.rows.iter().map(f).collect() };
+        let fired = |f: fn(&ClosureFlags) -> bool| -> Vec<f64> {
             self.rows
                 .iter()
                 .filter(|r| f(&r.closures))
-                .map(|r| r.update as f64)
+                .map(|r| r.distance_m)
                 .collect()
         };
-        let (emmi_events, n_eff_events, area_events) = (
-            events(|c| c.emmi),
-            events(|c| c.n_eff),
-            events(|c| c.particle_area),
-        );
-        let panels = [
-            Panel {
-                title: "EMMI: mean information of the expected map (bits/cell)",
-                values: &emmi,
-                events: &emmi_events,
-            },
-            Panel {
-                title: "joint path-map entropy, eq. (11) (nats)",
-                values: &joint,
-                events: &[],
-            },
-            Panel {
-                title: "effective sample size N_eff (after resampling)",
-                values: &n_eff,
-                events: &n_eff_events,
-            },
-            Panel {
-                title: "particle area, 99.7 % ellipse of x-y (m²)",
-                values: &area,
-                events: &area_events,
-            },
-        ];
+        let trace = uncertainty_plot::Trace {
+            distance_m: column(|r| r.distance_m),
+            emmi: column(|r| r.measures.emmi),
+            joint_entropy_nats: column(|r| r.measures.joint_entropy_nats),
+            n_eff: column(|r| r.measures.n_eff),
+            particle_area_m2: column(|r| r.measures.particle_area_m2),
+            particles: self.rows.last().map_or(0, |r| r.measures.particles),
+            resampled_at_m: self.resampling_distances_m.clone(),
+            emmi_detections_m: fired(|c| c.emmi),
+            n_eff_detections_m: fired(|c| c.n_eff),
+            particle_area_detections_m: fired(|c| c.particle_area),
+            true_closures_m: Vec::new(),
+        };
         let path = self.out.join("uncertainty.png");
-        plot::write_png(
-            &path,
-            &StepPlot {
-                x: &x,
-                x_label: "filter update (red lines: resampling; green: loop closure detected)",
-                panels: &panels,
-                markers: &markers,
-                width: 1200,
-                height: 1400,
-            },
-        )
-        .with_context(|| format!("cannot write {}", path.display()))
+        uncertainty_plot::render(&trace)
+            .and_then(|rgb| rgb.write_png(&path))
+            .with_context(|| format!("cannot write {}", path.display()))
     }
 }

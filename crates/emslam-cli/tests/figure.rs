@@ -264,6 +264,27 @@ fn loop_emmi_recovers_at_the_closure_while_the_particle_cloud_collapses() {
             assert!(num(r, key) >= 0.0);
         }
         assert!((0.0..=1.0).contains(&num(r, "emmi_mean")));
+        // The bands stay inside each quantity's range: N_eff within the 15
+        // particles, the particle area and EMMI at or above zero, EMMI at most one
+        // bit; and they hold the mean.
+        assert!(num(r, "n_eff_p97_5") <= 15.0 + 1e-9, "{r:?}");
+        assert!(num(r, "n_eff_p2_5") >= 1.0 - 1e-9, "{r:?}");
+        assert!(num(r, "particle_area_p2_5") >= 0.0, "{r:?}");
+        assert!(
+            num(r, "emmi_p2_5") >= 0.0 && num(r, "emmi_p97_5") <= 1.0,
+            "{r:?}"
+        );
+        for m in ["emmi", "joint_entropy", "n_eff", "particle_area"] {
+            let (lo, mean, hi) = (
+                num(r, &format!("{m}_p2_5")),
+                num(r, &format!("{m}_mean")),
+                num(r, &format!("{m}_p97_5")),
+            );
+            assert!(
+                lo <= mean + 1e-9 && mean <= hi + 1e-9,
+                "{m}: {lo} {mean} {hi}"
+            );
+        }
     }
     // Every realization's updates, and the four EM snapshots of the first.
     let runs = read_rows(&dir.path().join("loop_runs.csv"));
@@ -319,6 +340,21 @@ fn detection_scores_every_detector_against_the_true_closures() {
     for name in ["emmi", "local_emmi", "n_eff", "particle_area"] {
         let fa = swept(name);
         assert!(fa.first() >= fa.last(), "{name}: {fa:?}");
+    }
+    // The operating curves as drawn: every swept threshold once, in order of
+    // false-alarm rate, so the line never doubles back.
+    let curves = read_rows(&dir.path().join("detection_curves.csv"));
+    for name in ["emmi", "local_emmi", "n_eff", "particle_area"] {
+        let curve: Vec<&BTreeMap<String, String>> =
+            curves.iter().filter(|r| r["detector"] == name).collect();
+        assert_eq!(curve.len(), swept(name).len(), "{name}");
+        for w in curve.windows(2) {
+            let (a, b) = (
+                num(w[0], "false_alarms_per_100m"),
+                num(w[1], "false_alarms_per_100m"),
+            );
+            assert!(a <= b, "{name}: {a} then {b}");
+        }
     }
 }
 

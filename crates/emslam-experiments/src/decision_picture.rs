@@ -10,6 +10,7 @@ use anyhow::Context;
 
 use emslam_explore::{Decision, TargetKind};
 use emslam_io::mapimage::{self, MapImage};
+use emslam_io::plot::layout::Rect;
 use emslam_io::plot::{Area, BarChart, BarSeries, Canvas, Rgb};
 use emslam_slam::Rbpf;
 
@@ -105,16 +106,36 @@ pub fn render(d: &Decision, filter: &Rbpf) -> anyhow::Result<Rgb> {
         d.chosen.map_or("none".to_string(), |c| c.to_string())
     );
     canvas.text(&title, (10, 5), 20.0, [0, 0, 0])?;
-    for (i, c) in d.candidates.iter().enumerate() {
-        let (x, y) = to_pixel(c.candidate.target);
+    // Targets are often a few pixels apart (frontier cells along one opening), so
+    // their numbers are placed clear of each other and of every target's dot, the
+    // chosen one first so that it sits next to its dot.
+    let mut order: Vec<usize> = (0..d.candidates.len()).collect();
+    order.sort_by_key(|&i| d.chosen != Some(i));
+    let mut labels = Vec::new();
+    let mut dots = Vec::new();
+    for &i in &order {
+        let (x, y) = to_pixel(d.candidates[i].candidate.target);
         let color = if d.chosen == Some(i) {
             [200, 0, 0]
         } else {
             [0, 0, 0]
         };
         canvas.dot((x, y), 3, color)?;
-        canvas.text(&format!("{i}"), (x + 4, y - 14), 14.0, color)?;
+        dots.push(Rect {
+            x: x - 4,
+            y: y - 4,
+            w: 8,
+            h: 8,
+        });
+        labels.push(((x, y), format!("{i}"), color));
     }
+    let map_area = Rect {
+        x: 0,
+        y: 30,
+        w: MAP_BOX.0 as i32,
+        h: MAP_BOX.1 as i32 - 30,
+    };
+    canvas.labels(&labels, 14.0, &dots, map_area)?;
     for (x, t) in em_titles {
         canvas.text(&t, (x as i32, MAP_BOX.1 as i32 + 8), 16.0, [0, 0, 0])?;
     }
@@ -123,17 +144,17 @@ pub fn render(d: &Decision, filter: &Rbpf) -> anyhow::Result<Rgb> {
     let predicted = d.candidates.iter().any(|c| c.emi_utility.is_finite());
     let chart = if predicted {
         BarChart {
-            caption: "utility = gain − α·length (bits): EMI blue, joint entropy orange".into(),
+            caption: "Utility of each candidate: predicted gain − α · path length".into(),
             x_label: "candidate #".into(),
-            y_label: String::new(),
+            y_label: "utility (bits)".into(),
             series: vec![
                 BarSeries {
-                    label: String::new(),
+                    label: "EMI utility".into(),
                     values: d.candidates.iter().map(|c| c.emi_utility).collect(),
                     color: 0,
                 },
                 BarSeries {
-                    label: String::new(),
+                    label: "joint-entropy utility".into(),
                     values: d.candidates.iter().map(|c| c.joint_utility).collect(),
                     color: 1,
                 },
@@ -141,9 +162,9 @@ pub fn render(d: &Decision, filter: &Rbpf) -> anyhow::Result<Rgb> {
         }
     } else {
         BarChart {
-            caption: "path length (m): the nearest frontier is chosen".into(),
+            caption: "Path length of each candidate: the nearest frontier is chosen".into(),
             x_label: "candidate #".into(),
-            y_label: String::new(),
+            y_label: "path length (m)".into(),
             series: vec![BarSeries {
                 label: String::new(),
                 values: d

@@ -93,11 +93,22 @@ pub fn setup<'a>(
 
 /// Runs one exploration and scores it; with `pictures`, writes a picture per
 /// decision there.
-pub fn run_scored(mut setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Result<Scored> {
+pub fn run_scored(setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Result<Scored> {
+    run_scored_observing(setup, pictures, &mut |_, _| {})
+}
+
+/// As [`run_scored`], calling `on_decision` with every decision and the filter it
+/// was made on.
+pub fn run_scored_observing(
+    mut setup: Setup<'_>,
+    pictures: Option<&Path>,
+    on_decision: &mut dyn FnMut(&Decision, &emslam_slam::Rbpf),
+) -> anyhow::Result<Scored> {
     let started = Instant::now();
     setup.keep_maps = if pictures.is_some() { 2 } else { 0 };
     let mut observer =
         |d: &Decision, f: &emslam_slam::Rbpf| -> Result<(), emslam_explore::ExploreError> {
+            on_decision(d, f);
             if let Some(dir) = pictures {
                 let path = dir.join(format!("decision_{:03}.png", d.index));
                 crate::decision_picture::write(&path, d, f)

@@ -12,7 +12,9 @@
 //! - [`explore`]: explorations run to the end and scored, with a picture of every
 //!   decision ([`decision_picture`]);
 //! - [`figure`]: the paper's figures, each a computation that returns its table
-//!   and a writer of the PNG and CSV.
+//!   and a writer of the PNG and CSV;
+//! - [`uncertainty_plot`]: one run's measures against the distance travelled
+//!   (`uncertainty.png`).
 //!
 //! Errors are `anyhow` errors: these are whole experiments whose failures a person
 //! reads (the file, the parameter, the step), not conditions a caller matches on;
@@ -27,7 +29,13 @@ pub mod explore;
 pub mod figure;
 pub mod mapscore;
 pub mod simulation;
+pub mod uncertainty_plot;
 
 /// A callback that receives one line of progress (a finished realization, a
 /// finished run); the command line prints it, tests ignore it.
 pub type Progress<'a> = &'a (dyn Fn(&str) + Sync);
+
+/// `one` for a count of 1, `many` otherwise: "1 seed", "10 seeds".
+pub fn plural<'a>(n: usize, one: &'a str, many: &'a str) -> &'a str {
+    if n == 1 { one } else { many }
+}

@@ -472,6 +472,59 @@ pub fn rasterise_world(truth: &WorldTruth, resolution: f64) -> anyhow::Result<Ma
     })
 }
 
+/// The cells a perfect mapper observes in a world (free or occupied in its
+/// [`rasterise_world`] map), to measure how much of the world a map has seen.
+///
+/// A map's own count of observed cells is no measure of coverage: beams grazing a
+/// wall and range noise mark cells behind walls and inside solid matter, so a map
+/// that saw everything "observes" more than the world offers (102 % of `branches`).
+/// Coverage is instead the share of the observable cells that the map observed.
+#[derive(Clone, Debug)]
+pub struct ObservableCells {
+    /// Centres of the observable cells, world frame, metres.
+    centres: Vec<[f64; 2]>,
+    resolution: f64,
+}
+
+impl ObservableCells {
+    /// The observable cells of a perfect map.
+    pub fn of(perfect: &MapImage) -> ObservableCells {
+        let res = perfect.resolution;
+        let mut centres = Vec::new();
+        for (row, line) in perfect.pixels.chunks(perfect.width.max(1)).enumerate() {
+            let y = perfect.origin[1] + ((perfect.height - 1 - row) as f64 + 0.5) * res;
+            for (col, &v) in line.iter().enumerate() {
+                if v == FREE_PIXEL || v == OCCUPIED_PIXEL {
+                    centres.push([perfect.origin[0] + (col as f64 + 0.5) * res, y]);
+                }
+            }
+        }
+        ObservableCells {
+            centres,
+            resolution: res,
+        }
+    }
+
+    /// Their area, m².
+    pub fn area_m2(&self) -> f64 {
+        self.centres.len() as f64 * self.resolution * self.resolution
+    }
+
+    /// The fraction of them that `grid` has observed (any non-zero log-odds in
+    /// the cell holding the centre), in [0, 1]; 0 for a world with none.
+    pub fn fraction_observed(&self, grid: &emslam_core::OccupancyGrid) -> f64 {
+        if self.centres.is_empty() {
+            return 0.0;
+        }
+        let seen = self
+            .centres
+            .iter()
+            .filter(|&&c| grid.log_odds(grid.cell_from_world(c)) != 0)
+            .count();
+        seen as f64 / self.centres.len() as f64
+    }
+}
+
 /// Reads a map for scoring, saying which file failed.
 pub fn read_map(path: &std::path::Path) -> anyhow::Result<MapImage> {
     emslam_io::mapimage::read_map(path)
@@ -511,6 +564,46 @@ mod tests {
         assert_eq!(t.classify([0.05, 2.0], 0.05), TruthClass::NearWall);
         assert_eq!(t.classify([-0.5, 2.0], 0.05), TruthClass::Occupied);
         assert!(WorldTruth::new(&w, [0.0, 2.0], 0.2).is_err());
+    }
+
+    #[test]
+    fn coverage_counts_observable_cells_only() {
+        let w = square_room();
+        let t = WorldTruth::new(&w, [1.0, 1.0], 0.1).unwrap();
+        let res = 0.1;
+        let cells = ObservableCells::of(&rasterise_world(&t, res).unwrap());
+        // About the room's 16 m² (walls one cell thick, the pillar's inside unseen).
+        assert!(
+            (15.0..18.0).contains(&cells.area_m2()),
+            "{}",
+            cells.area_m2()
+        );
+        // A map that saw the room and, through its walls, a metre all around it:
+        // every observable cell, and far more cells than the world offers.
+        let mut grid = emslam_core::OccupancyGrid::new(res);
+        let mut marked = 0;
+        for i in -10..50 {
+            for j in -10..50 {
+                let c = emslam_core::grid::tiles::CellIndex { x: i, y: j };
+                grid.set_log_odds(c, 5);
+                marked += 1;
+            }
+        }
+        assert!(marked as f64 * res * res > 1.5 * cells.area_m2());
+        assert_eq!(cells.fraction_observed(&grid), 1.0);
+        // Half the room seen: about half.
+        let mut half = emslam_core::OccupancyGrid::new(res);
+        for i in -10..20 {
+            for j in -10..50 {
+                half.set_log_odds(emslam_core::grid::tiles::CellIndex { x: i, y: j }, -5);
+            }
+        }
+        let f = cells.fraction_observed(&half);
+        assert!((0.45..0.56).contains(&f), "{f}");
+        assert_eq!(
+            cells.fraction_observed(&emslam_core::OccupancyGrid::new(res)),
+            0.0
+        );
     }
 
     #[test]

@@ -16,7 +16,7 @@ use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::{Panel, Series, Stroke, line_charts};
 
 /// Range noise of the simulated laser, metres.
 pub const SIGMAS: [f64; 3] = [0.005, 0.02, 0.05];
@@ -195,16 +195,12 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
     let panel = |axis: ErrorAxis, title: &str, x_label: &str| Panel {
         title: title.into(),
         x_label: x_label.into(),
-        y_label: "MI (bits/cell)".into(),
-        log_x: false,
-        log_y: false,
-        legend: Legend::LowerMiddle,
-        markers: Vec::new(),
+        y_label: "mean information MI (bits/cell)".into(),
         series: SIGMAS
             .iter()
             .enumerate()
             .map(|(k, &s)| Series {
-                label: format!("σ = {s} m"),
+                label: format!("range noise σ = {s} m"),
                 points: rows
                     .iter()
                     .filter(|r| r.axis == axis && r.sigma == s)
@@ -214,11 +210,24 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
                 stroke: Stroke::Markers,
             })
             .collect(),
+        ..Panel::default()
     };
     let panels = [
-        panel(ErrorAxis::Theta, "Orientation error", "error (degrees)"),
-        panel(ErrorAxis::X, "Position error, x", "error (m)"),
-        panel(ErrorAxis::Y, "Position error, y", "error (m)"),
+        panel(
+            ErrorAxis::Theta,
+            "Orientation error",
+            "injected orientation error (degrees)",
+        ),
+        panel(
+            ErrorAxis::X,
+            "Position error, x",
+            "injected error along x (m)",
+        ),
+        panel(
+            ErrorAxis::Y,
+            "Position error, y",
+            "injected error along y (m)",
+        ),
     ];
     out.png(&line_charts(&panels, 3, (560, 440))?)?;
     let mut summary = String::from("alignment: MI at 0 error / drop at 2° / drop at 0.1 m (x):");

@@ -7,7 +7,7 @@
 use emslam_core::information::binary_entropy_bits;
 
 use super::Output;
-use emslam_io::plot::charts::{HeatMap, heat_maps};
+use emslam_io::plot::{HeatMap, heat_maps};
 
 /// Samples per axis of `p1` and `p2` (a step of 0.01).
 pub const SAMPLES: usize = 101;
@@ -70,8 +70,11 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
                 values: data.iter().map(|t| t.expected_map_bits).collect(),
             },
         ],
-        "p1",
-        "p2",
+        (
+            "p1: occupancy of the cell in particle 1",
+            "p2: occupancy in particle 2",
+            "the cell's entropy term (bits)",
+        ),
         1.0,
         (520, 500),
     )?;

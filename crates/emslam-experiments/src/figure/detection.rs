@@ -21,7 +21,8 @@ use emslam_slam::detect::{DetectorConfig, ExtremumDetector, Threshold};
 use super::Output;
 use super::ensemble::{Ensemble, Realization, Sample};
 use super::loops::mean_std;
-use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
+use crate::plural;
+use emslam_io::plot::{Annotation, Panel, Series, Stroke, line_charts};
 
 /// How far before a true closure a detection may come, metres.
 pub const LEAD_M: f64 = 10.0;
@@ -62,6 +63,16 @@ impl Kind {
             Kind::Emmi | Kind::LocalEmmi => DetectorConfig::EMMI,
             Kind::NEff => DetectorConfig::N_EFF,
             Kind::ParticleArea => DetectorConfig::PARTICLE_AREA,
+        }
+    }
+
+    /// What the detector watches, and the unit of its threshold, for a title.
+    pub fn description(self) -> &'static str {
+        match self {
+            Kind::Emmi => "EMMI rise (threshold: bits/cell)",
+            Kind::LocalEmmi => "EMMI near the robot, 15 m square, rise (bits/cell)",
+            Kind::NEff => "N_eff fall (threshold: fraction of the extremum)",
+            Kind::ParticleArea => "particle area fall (threshold: fraction of the extremum)",
         }
     }
 
@@ -211,6 +222,28 @@ pub fn score(ensemble: &Ensemble, kind: Kind, config: DetectorConfig) -> anyhow:
     Ok(s)
 }
 
+/// One point of an operating curve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OperatingPoint {
+    /// The detector's threshold, in the units of [`Kind::description`].
+    pub threshold: f64,
+    /// False alarms per 100 m travelled.
+    pub false_alarms_per_100m: f64,
+    /// Detected / true closures.
+    pub detection_rate: f64,
+}
+
+/// The points of a threshold sweep as an operating curve: in order of false-alarm
+/// rate (then of detection rate), so the line between them never doubles back.
+pub fn operating_curve(mut points: Vec<OperatingPoint>) -> Vec<OperatingPoint> {
+    points.sort_by(|a, b| {
+        a.false_alarms_per_100m
+            .total_cmp(&b.false_alarms_per_100m)
+            .then(a.detection_rate.total_cmp(&b.detection_rate))
+    });
+    points
+}
+
 fn threshold_value(t: Threshold) -> f64 {
     match t {
         Threshold::Absolute(v) | Threshold::Relative(v) => v,
@@ -232,13 +265,15 @@ fn median(v: &[f64]) -> f64 {
 }
 
 /// Writes detection.csv (every detector at every swept threshold and at its
-/// default), detection_events.csv (every default detection and its verdict) and
-/// detection.png (operating curves); returns the summary text.
+/// default), detection_events.csv (every default detection and its verdict),
+/// detection_curves.csv (the operating curves as drawn) and detection.png (one
+/// operating curve per detector, its points labelled with their thresholds and the
+/// default marked); returns the summary text.
 pub fn run(out: &Output, ensemble: &Ensemble, seconds: f64) -> anyhow::Result<String> {
     let mut rows = Vec::new();
-    let mut curves = Vec::new();
+    let mut curves: Vec<(Kind, Vec<OperatingPoint>)> = Vec::new();
     let mut defaults = Vec::new();
-    for (c, kind) in Kind::ALL.into_iter().enumerate() {
+    for kind in Kind::ALL {
         let base = kind.default_config();
         let mut points = Vec::new();
         let mut configs: Vec<(DetectorConfig, bool)> = kind
@@ -276,15 +311,14 @@ pub fn run(out: &Output, ensemble: &Ensemble, seconds: f64) -> anyhow::Result<St
             if is_default {
                 defaults.push((kind, config, s));
             } else {
-                points.push((s.false_alarms_per_100m(), s.detection_rate()));
+                points.push(OperatingPoint {
+                    threshold: threshold_value(config.threshold),
+                    false_alarms_per_100m: s.false_alarms_per_100m(),
+                    detection_rate: s.detection_rate(),
+                });
             }
         }
-        curves.push(Series {
-            label: kind.name().into(),
-            points,
-            color: c,
-            stroke: Stroke::Markers,
-        });
+        curves.push((kind, operating_curve(points)));
     }
     out.csv(
         "detector,threshold,default,closures,detected,detection_rate,false_alarms,\
@@ -292,27 +326,64 @@ pub fn run(out: &Output, ensemble: &Ensemble, seconds: f64) -> anyhow::Result<St
         &rows,
     )?;
     write_events(out, ensemble)?;
-    let panel = Panel {
-        title: format!(
-            "loop-closure detectors over {} realizations (threshold sweep)",
-            ensemble.realizations.len()
-        ),
-        x_label: "false alarms per 100 m".into(),
-        y_label: "detection rate".into(),
-        log_x: false,
-        log_y: false,
-        series: curves,
-        legend: Legend::LowerRight,
-        markers: Vec::new(),
-    };
-    out.png(&line_charts(&[panel], 1, (900, 620))?)?;
+    write_curves(out, &curves)?;
+    let n = ensemble.realizations.len();
+    let max_fa = curves
+        .iter()
+        .flat_map(|(_, c)| c.iter().map(|p| p.false_alarms_per_100m))
+        .chain(defaults.iter().map(|d| d.2.false_alarms_per_100m()))
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    let panels: Vec<Panel> = curves
+        .iter()
+        .zip(&defaults)
+        .enumerate()
+        .map(|(k, ((kind, curve), (_, config, s)))| Panel {
+            title: kind.description().into(),
+            x_label: "false alarms per 100 m travelled".into(),
+            y_label: "detection rate (fraction of true closures)".into(),
+            x_range: Some((-0.04 * max_fa.max(0.1), 1.06 * max_fa.max(0.1))),
+            y_range: Some((-0.03, 1.08)),
+            series: vec![
+                Series {
+                    label: format!(
+                        "threshold sweep, {n} {}",
+                        plural(n, "realization", "realizations")
+                    ),
+                    points: curve
+                        .iter()
+                        .map(|p| (p.false_alarms_per_100m, p.detection_rate))
+                        .collect(),
+                    color: k,
+                    stroke: Stroke::Markers,
+                },
+                Series {
+                    label: format!("default threshold {}", threshold_value(config.threshold)),
+                    points: vec![(s.false_alarms_per_100m(), s.detection_rate())],
+                    color: 6,
+                    stroke: Stroke::Ring,
+                },
+            ],
+            annotations: curve
+                .iter()
+                .map(|p| Annotation {
+                    at: (p.false_alarms_per_100m, p.detection_rate),
+                    text: format!("{}", p.threshold),
+                    color: k,
+                })
+                .collect(),
+            ..Panel::default()
+        })
+        .collect();
+    out.png(&line_charts(&panels, 2, (760, 520))?)?;
 
     let mut text = format!(
-        "{} realizations on {} ({:.0} m in all), {} true closures each; a detection counts from {LEAD_M} m before to {MAX_DELAY_M} m after one\n",
-        ensemble.realizations.len(),
+        "{n} {} on {} ({:.0} m in all), {} true {} each; a detection counts from {LEAD_M} m before to {MAX_DELAY_M} m after one\n",
+        plural(n, "realization", "realizations"),
         ensemble.source,
         defaults.first().map_or(0.0, |d| d.2.distance_m),
-        ensemble.closures_m.len()
+        ensemble.closures_m.len(),
+        plural(ensemble.closures_m.len(), "closure", "closures")
     );
     text.push_str("detector       threshold  detected      false alarms/100 m  repeats  delay median (m)  delay median (updates)\n");
     for (kind, config, s) in &defaults {
@@ -331,6 +402,31 @@ pub fn run(out: &Output, ensemble: &Ensemble, seconds: f64) -> anyhow::Result<St
     }
     text.push_str(&format!("{seconds:.1} s wall time\n"));
     Ok(text)
+}
+
+/// detection_curves.csv: the operating curves as drawn, point by point.
+fn write_curves(out: &Output, curves: &[(Kind, Vec<OperatingPoint>)]) -> anyhow::Result<()> {
+    let path = out.dir.join(format!("{}_curves.csv", out.stem));
+    emslam_io::write_atomically(&path, |w| {
+        writeln!(
+            w,
+            "detector,order,threshold,false_alarms_per_100m,detection_rate"
+        )?;
+        for (kind, curve) in curves {
+            for (i, p) in curve.iter().enumerate() {
+                writeln!(
+                    w,
+                    "{},{i},{},{},{}",
+                    kind.name(),
+                    p.threshold,
+                    p.false_alarms_per_100m,
+                    p.detection_rate
+                )?;
+            }
+        }
+        Ok(())
+    })
+    .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// detection_events.csv: every detection of every default detector.

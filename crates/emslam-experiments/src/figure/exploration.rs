@@ -4,21 +4,22 @@
 //! travelled, map error against the world, trajectory error, loop closures, and
 //! coverage against distance — the quantitative side of the paper's section 6.2.
 //!
-//! Coverage is the observed area of the most likely map as a fraction of the area
-//! a perfect map of the world observes ([`crate::mapscore::rasterise_world`]).
+//! Coverage is the share of the cells a perfect map of the world observes
+//! ([`crate::mapscore::ObservableCells`]) that the most likely map has observed,
+//! at every decision and at the end.
 
 use anyhow::Context;
 
 use emslam_core::evaluation::MeanStd;
 use emslam_explore::{ExploreConfig, Policy};
-use emslam_io::mapimage::{FREE_PIXEL, OCCUPIED_PIXEL};
 
 use super::Output;
 use crate::Progress;
-use crate::explore::{Scored, filter_config, run_scored, setup};
-use crate::mapscore::{WorldTruth, rasterise_world};
+use crate::explore::{Scored, filter_config, run_scored_observing, setup};
+use crate::mapscore::{ObservableCells, WorldTruth, rasterise_world};
+use crate::plural;
 use crate::simulation::{load_scenario, world_and_start};
-use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::{Panel, Series, Stroke, line_charts};
 
 /// Seeds per policy unless told otherwise.
 pub const DEFAULT_RUNS: usize = 10;
@@ -36,7 +37,8 @@ pub struct RunRow {
     pub seed: u64,
     /// The scored run.
     pub scored: Scored,
-    /// Observed area over distance: (metres, fraction of the world).
+    /// Coverage over distance: (metres, fraction of the observable cells), at
+    /// every decision and at the end.
     pub coverage: Vec<(f64, f64)>,
 }
 
@@ -53,34 +55,39 @@ pub fn compute(
     );
     let config = ExploreConfig::default();
     let mut rows = Vec::new();
-    let mut world_area = 0.0;
+    let mut observable: Option<ObservableCells> = None;
     for k in 0..runs as u64 {
         let seed = first_seed + k;
         let mut scenario = load_scenario("branches")?;
         scenario.seed = seed;
         let (world, start) = world_and_start(&scenario)?;
-        if world_area == 0.0 {
-            let truth = WorldTruth::new(&world, [start.x, start.y], RESOLUTION)?;
-            let perfect = rasterise_world(&truth, RESOLUTION)?;
-            let cells = perfect
-                .pixels
-                .iter()
-                .filter(|&&v| v == FREE_PIXEL || v == OCCUPIED_PIXEL)
-                .count();
-            world_area = cells as f64 * RESOLUTION * RESOLUTION;
-        }
+        let cells = match &observable {
+            Some(c) => c,
+            None => {
+                let truth = WorldTruth::new(&world, [start.x, start.y], RESOLUTION)?;
+                observable.insert(ObservableCells::of(&rasterise_world(&truth, RESOLUTION)?))
+            }
+        };
         for policy in POLICIES {
             let filter = filter_config(PARTICLES, RESOLUTION, seed)?;
-            let scored = run_scored(
+            // The coverage at each decision (the exploration samples its distance
+            // there too), then at the end.
+            let mut seen = Vec::new();
+            let scored = run_scored_observing(
                 setup(&world, start, &scenario, filter, &config, policy, seed),
                 None,
+                &mut |_, f| seen.push(f.best().map_or(0.0, |b| cells.fraction_observed(&b.grid))),
             )
             .with_context(|| format!("{} policy, seed {seed}", policy.name()))?;
+            if let Some(b) = scored.exploration.session.filter().best() {
+                seen.push(cells.fraction_observed(&b.grid));
+            }
             let coverage = scored
                 .exploration
                 .coverage
                 .iter()
-                .map(|c| (c.distance_m, c.observed_m2 / world_area))
+                .zip(&seen)
+                .map(|(c, &f)| (c.distance_m, f))
                 .collect();
             progress(&format!(
                 "exploration: {} seed {seed}: {:.0} m, map error {:.3} %, ATE {:.3} m, {:.0} s",
@@ -98,7 +105,7 @@ pub fn compute(
             });
         }
     }
-    Ok((rows, world_area))
+    Ok((rows, observable.map_or(0.0, |c| c.area_m2())))
 }
 
 /// Coverage of a run at distance `d` (the last sample at or before it).
@@ -162,51 +169,57 @@ pub fn run(
             })
             .collect();
         mean_series.push(Series {
-            label: policy.name().to_string(),
+            label: format!("{} policy", policy.name()),
             points,
             color: k,
             stroke: Stroke::Line,
         });
-        for r in &mine {
+        // One legend entry per policy, however many runs.
+        for (i, r) in mine.iter().enumerate() {
             run_series.push(Series {
-                label: if r.seed == seed {
-                    policy.name().to_string()
+                label: if i == 0 {
+                    format!(
+                        "{} policy ({} {})",
+                        policy.name(),
+                        mine.len(),
+                        plural(mine.len(), "run", "runs")
+                    )
                 } else {
                     String::new()
                 },
                 points: r.coverage.iter().map(|&(d, c)| (d, 100.0 * c)).collect(),
                 color: k,
-                stroke: Stroke::Dashed,
+                stroke: Stroke::Thin,
             });
         }
     }
     let panels = [
         Panel {
-            title: format!("coverage of branches, mean of {runs} seeds"),
+            title: format!(
+                "Coverage of branches, mean of {runs} {}",
+                plural(runs, "seed", "seeds")
+            ),
             x_label: "distance travelled (m)".into(),
-            y_label: "observed area (% of the world)".into(),
-            log_x: false,
-            log_y: false,
+            y_label: "coverage (% of the observable cells)".into(),
+            y_range: Some((0.0, 104.0)),
             series: mean_series,
-            legend: Legend::LowerRight,
-            markers: Vec::new(),
+            ..Panel::default()
         },
         Panel {
-            title: "coverage, every run".into(),
+            title: format!("Coverage, each of the {} runs", rows.len()),
             x_label: "distance travelled (m)".into(),
-            y_label: "observed area (% of the world)".into(),
-            log_x: false,
-            log_y: false,
+            y_label: "coverage (% of the observable cells)".into(),
+            y_range: Some((0.0, 104.0)),
             series: run_series,
-            legend: Legend::LowerRight,
-            markers: Vec::new(),
+            ..Panel::default()
         },
     ];
     out.png(&line_charts(&panels, 2, (700, 500))?)?;
 
     let mut summary = format!(
-        "exploration of branches ({world_area:.0} m² observable), {runs} seeds from {seed}, {PARTICLES} particles, mean ± std:\n\
-         policy    distance (m)      map error (%)     ATE RMS (m)       loop paths   EMMI stops   coverage (%)\n"
+        "exploration of branches ({world_area:.0} m² observable), {runs} {} from {seed}, {PARTICLES} particles, mean ± std:\n\
+         policy    distance (m)      map error (%)     ATE RMS (m)       loop paths   EMMI stops   coverage (%)\n",
+        plural(runs, "seed", "seeds")
     );
     for policy in POLICIES {
         let mine: Vec<&RunRow> = rows.iter().filter(|r| r.policy == policy).collect();

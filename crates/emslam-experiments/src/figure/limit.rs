@@ -6,7 +6,7 @@
 use emslam_core::limit::{continuous_mean_information, rasterized_mean_information};
 
 use super::Output;
-use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::{Panel, Series, Stroke, line_charts};
 
 /// Circle radii (the range every beam reads), metres.
 pub const RADII: [f64; 2] = [2.0, 5.0];
@@ -112,24 +112,20 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
             Panel {
                 title: format!("One 360° scan in a circle, R = {r} m"),
                 x_label: "cell size (m)".into(),
-                y_label: "MI (bits/cell)".into(),
+                y_label: "mean information MI (bits/cell)".into(),
                 log_x: true,
-                log_y: false,
-                legend: Legend::LowerRight,
-                markers: Vec::new(),
                 series,
+                ..Panel::default()
             }
         })
         .collect();
     let mut panels = panels;
     panels.push(Panel {
-        title: "|MI(grid) − eq. (15)|".into(),
+        title: "Distance of the grid's MI from eq. (15)".into(),
         x_label: "cell size (m)".into(),
-        y_label: "error (bits/cell)".into(),
+        y_label: "|MI(grid) − eq. (15)| (bits/cell)".into(),
         log_x: true,
         log_y: true,
-        legend: Legend::LowerRight,
-        markers: Vec::new(),
         series: cases
             .iter()
             .enumerate()
@@ -144,6 +140,7 @@ pub fn run(out: &Output) -> anyhow::Result<String> {
                 stroke: Stroke::Markers,
             })
             .collect(),
+        ..Panel::default()
     });
     out.png(&line_charts(&panels, 3, (560, 460))?)?;
     // Per case the error is dominated, at fine cells, by which lattice points fall

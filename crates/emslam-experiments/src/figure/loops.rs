@@ -1,7 +1,10 @@
 //! Fig. 8: the uncertainty measures of N realizations of the filter on two laps of
-//! the `loop` world (or on a real log), as mean and ±2σ bands against distance
-//! travelled, with the true loop closure marked, and EM snapshots before, during
-//! and after the closure.
+//! the `loop` world (or on a real log), as the mean and the band from the 2.5th to
+//! the 97.5th percentile of the realizations against distance travelled, with the
+//! true loop closure marked, and EM snapshots before, during and after the
+//! closure. Percentiles rather than mean ± 2σ: the measures are bounded (N_eff by
+//! the particle count, the particle area and EMMI by zero) and skewed near their
+//! bounds, where a symmetric band would leave the quantity's range.
 //!
 //! The paper plots against the time step; here the x axis is the distance
 //! travelled, because filter updates fire on travelled distance and turning, so
@@ -16,7 +19,8 @@ use anyhow::Context;
 
 use super::Output;
 use super::ensemble::Ensemble;
-use emslam_io::plot::charts::{Legend, Marker, Panel, Series, Stroke, line_charts};
+use crate::plural;
+use emslam_io::plot::{Band, Marker, MarkerStyle, Panel, Series, Stroke, line_charts};
 
 /// Spacing of the distance grid the realizations are averaged on, metres.
 pub const GRID_STEP_M: f64 = 0.5;
@@ -31,7 +35,7 @@ pub struct Measure {
     pub key: &'static str,
     /// Panel title.
     pub title: &'static str,
-    /// y-axis label.
+    /// y-axis label: the measure in words and its unit.
     pub unit: &'static str,
     /// The value.
     pub value: fn(&super::ensemble::Sample) -> f64,
@@ -41,36 +45,52 @@ pub struct Measure {
 pub const MEASURES: [Measure; 4] = [
     Measure {
         key: "emmi",
-        title: "(e) EMMI",
-        unit: "bits / cell",
+        title: "(e) EMMI, the mean information of the expected map",
+        unit: "EMMI (bits/cell)",
         value: |s| s.measures.emmi,
     },
     Measure {
         key: "joint_entropy",
-        title: "(f) joint path-map entropy",
-        unit: "nats",
+        title: "(f) joint path–map entropy, eq. (11)",
+        unit: "joint entropy (nats)",
         value: |s| s.measures.joint_entropy_nats,
     },
     Measure {
         key: "n_eff",
-        title: "(g) N_eff (after resampling)",
-        unit: "particles",
+        title: "(g) effective sample size after resampling,",
+        unit: "N_eff (particles)",
         value: |s| s.measures.n_eff,
     },
     Measure {
         key: "particle_area",
-        title: "(h) particle area (99.7 %)",
-        unit: "m²",
+        title: "(h) particle area, 99.7 % ellipse of x–y",
+        unit: "particle area (m²)",
         value: |s| s.measures.particle_area_m2,
     },
 ];
 
-/// Mean and sample standard deviation of each measure on the distance grid.
+/// Lower and upper percentile of the bands, per cent.
+pub const BAND_PERCENTILES: (f64, f64) = (2.5, 97.5);
+
+/// The statistics of one measure over the realizations at one distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stats {
+    /// Mean.
+    pub mean: f64,
+    /// Sample (n − 1) standard deviation.
+    pub std: f64,
+    /// [`BAND_PERCENTILES`]`.0`-th percentile.
+    pub lower: f64,
+    /// [`BAND_PERCENTILES`]`.1`-th percentile.
+    pub upper: f64,
+}
+
+/// The statistics of each measure on the distance grid.
 pub struct Bands {
     /// The grid, metres.
     pub distance_m: Vec<f64>,
-    /// Per measure (as [`MEASURES`]), per grid point: (mean, std).
-    pub stats: Vec<Vec<(f64, f64)>>,
+    /// Per measure (as [`MEASURES`]), per grid point.
+    pub stats: Vec<Vec<Stats>>,
 }
 
 /// The bands of an ensemble, on the distance covered by every realization.
@@ -92,11 +112,37 @@ pub fn bands(ensemble: &Ensemble) -> Bands {
         .iter()
         .map(|m| {
             (0..n)
-                .map(|k| mean_std(resampled.iter().map(|r| (m.value)(r[k]))))
+                .map(|k| {
+                    let mut v: Vec<f64> = resampled.iter().map(|r| (m.value)(r[k])).collect();
+                    let (mean, std) = mean_std(v.iter().copied());
+                    v.sort_by(f64::total_cmp);
+                    Stats {
+                        mean,
+                        std,
+                        lower: percentile(&v, BAND_PERCENTILES.0),
+                        upper: percentile(&v, BAND_PERCENTILES.1),
+                    }
+                })
                 .collect()
         })
         .collect();
     Bands { distance_m, stats }
+}
+
+/// The `q`-th percentile (0–100) of sorted values, interpolated linearly between
+/// order statistics (Hyndman and Fan's type 7, as numpy's default), so it always
+/// lies between the smallest and the largest value; NaN for no values.
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    match sorted.len() {
+        0 => f64::NAN,
+        1 => sorted[0],
+        n => {
+            let h = (n - 1) as f64 * (q / 100.0).clamp(0.0, 1.0);
+            let (i, f) = (h.floor() as usize, h - h.floor());
+            let next = sorted[(i + 1).min(n - 1)];
+            sorted[i] + f * (next - sorted[i])
+        }
+    }
 }
 
 /// Mean and sample (n − 1) standard deviation; 0 for one value.
@@ -153,23 +199,28 @@ pub fn closure_effect(ensemble: &Ensemble) -> Option<ClosureEffect> {
     Some(ClosureEffect { per_measure })
 }
 
-/// Writes loop.csv (bands), loop_runs.csv (every measured update of every
+/// Writes loop.csv (mean, standard deviation and percentiles per distance),
+/// loop_runs.csv (every measured update of every
 /// realization), loop.png and the EM snapshots; returns the summary text.
 pub fn run(out: &Output, ensemble: &Ensemble, seconds: f64) -> anyhow::Result<String> {
     let b = bands(ensemble);
     let header = std::iter::once("distance_m".to_string())
-        .chain(
-            MEASURES
-                .iter()
-                .flat_map(|m| [format!("{}_mean", m.key), format!("{}_std", m.key)]),
-        )
+        .chain(MEASURES.iter().flat_map(|m| {
+            [
+                format!("{}_mean", m.key),
+                format!("{}_std", m.key),
+                format!("{}_p2_5", m.key),
+                format!("{}_p97_5", m.key),
+            ]
+        }))
         .collect::<Vec<_>>()
         .join(",");
     let rows: Vec<String> = (0..b.distance_m.len())
         .map(|k| {
             let mut row = format!("{}", b.distance_m[k]);
             for s in &b.stats {
-                row.push_str(&format!(",{},{}", s[k].0, s[k].1));
+                let v = s[k];
+                row.push_str(&format!(",{},{},{},{}", v.mean, v.std, v.lower, v.upper));
             }
             row
         })
@@ -184,51 +235,58 @@ pub fn run(out: &Output, ensemble: &Ensemble, seconds: f64) -> anyhow::Result<St
             x,
             color: 1,
             label: "true loop closure".into(),
+            style: MarkerStyle::Dashed,
         })
         .collect();
+    let n = ensemble.realizations.len();
+    let particles = ensemble
+        .realizations
+        .iter()
+        .find_map(|r| r.samples.first())
+        .map_or(0, |s| s.measures.particles);
     let panels: Vec<Panel> = MEASURES
         .iter()
         .zip(&b.stats)
-        .map(|(m, s)| {
-            let line = |f: &dyn Fn((f64, f64)) -> f64| -> Vec<(f64, f64)> {
-                b.distance_m
+        .map(|(m, s)| Panel {
+            title: if m.key == "n_eff" {
+                format!("{} of {particles} particles", m.title)
+            } else {
+                m.title.into()
+            },
+            x_label: "distance travelled (m)".into(),
+            y_label: m.unit.into(),
+            bands: vec![Band {
+                label: format!(
+                    "{}–{} % of the realizations",
+                    BAND_PERCENTILES.0, BAND_PERCENTILES.1
+                ),
+                points: b
+                    .distance_m
                     .iter()
                     .zip(s)
-                    .map(|(&d, &v)| (d, f(v)))
-                    .collect()
-            };
-            Panel {
-                title: m.title.into(),
-                x_label: "distance travelled (m)".into(),
-                y_label: m.unit.into(),
-                log_x: false,
-                log_y: false,
-                series: vec![
-                    Series {
-                        label: format!("mean of {}", ensemble.realizations.len()),
-                        points: line(&|(mean, _)| mean),
-                        color: 0,
-                        stroke: Stroke::Line,
-                    },
-                    Series {
-                        label: "± 2σ".into(),
-                        points: line(&|(mean, std)| mean + 2.0 * std),
-                        color: 0,
-                        stroke: Stroke::Dashed,
-                    },
-                    Series {
-                        label: String::new(),
-                        points: line(&|(mean, std)| mean - 2.0 * std),
-                        color: 0,
-                        stroke: Stroke::Dashed,
-                    },
-                ],
-                legend: Legend::UpperRight,
-                markers: markers.clone(),
-            }
+                    .map(|(&d, v)| (d, v.lower, v.upper))
+                    .collect(),
+                color: 0,
+            }],
+            series: vec![Series {
+                label: format!("mean of {n} {}", plural(n, "realization", "realizations")),
+                points: b
+                    .distance_m
+                    .iter()
+                    .zip(s)
+                    .map(|(&d, v)| (d, v.mean))
+                    .collect(),
+                color: 0,
+                stroke: Stroke::Thin,
+            }],
+            markers: markers.clone(),
+            // Beside the chart: inside, it would need headroom that stretches
+            // bounded axes (N_eff past the particle count).
+            legend_outside: true,
+            ..Panel::default()
         })
         .collect();
-    out.png(&line_charts(&panels, 2, (800, 520))?)?;
+    out.png(&line_charts(&panels, 2, (960, 520))?)?;
     let snapshots = write_snapshots(out, ensemble)?;
     Ok(summary(ensemble, seconds, &snapshots))
 }
@@ -291,7 +349,8 @@ fn write_snapshots(
 fn summary(ensemble: &Ensemble, seconds: f64, snapshots: &[(String, String, f64)]) -> String {
     let n = ensemble.realizations.len();
     let mut s = format!(
-        "{n} realizations on {}, {:.1} m each; true loop closures at {} m\n",
+        "{n} {} on {}, {:.1} m each; true loop closures at {} m\n",
+        plural(n, "realization", "realizations"),
         ensemble.source,
         ensemble.total_m,
         ensemble

@@ -19,7 +19,7 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::Output;
-use emslam_io::plot::charts::{Legend, Panel, Series, Stroke, line_charts};
+use emslam_io::plot::{Panel, Series, Stroke, line_charts};
 
 /// Cell sizes, metres, coarse to fine (the paper's 128 cm … 0.25 cm).
 pub const CELL_SIZES: [f64; 10] = [
@@ -214,22 +214,19 @@ pub fn run(out: &Output, seed: u64) -> anyhow::Result<String> {
         Panel {
             title: format!("Mean information MI, {SCANS} scans in rooms"),
             x_label: "cell size (m)".into(),
-            y_label: "MI (bits/cell)".into(),
+            y_label: "mean information MI (bits/cell)".into(),
             log_x: true,
-            log_y: false,
-            legend: Legend::UpperRight,
-            markers: Vec::new(),
             series: curves(|r| r.mean_information),
+            ..Panel::default()
         },
         Panel {
             title: "Map entropy H over the bounding rectangle".into(),
             x_label: "cell size (m)".into(),
-            y_label: "H (bits)".into(),
+            y_label: "entropy H of the map (bits)".into(),
             log_x: true,
             log_y: true,
-            legend: Legend::UpperRight,
-            markers: Vec::new(),
             series: curves(|r| r.entropy_bits),
+            ..Panel::default()
         },
     ];
     out.png(&line_charts(&panels, 2, (640, 480))?)?;

@@ -6,7 +6,9 @@ use std::io;
 
 use plotters::prelude::*;
 
-use super::charts::PALETTE;
+use super::charts::{palette, tick};
+use super::layout::{Rect, place_labels};
+use super::text::{Typeset, text_box};
 use super::{FONT, Rgb, plot_error, register_shipped_font};
 
 /// A white RGB picture to draw on.
@@ -101,10 +103,13 @@ impl Canvas {
 
     fn with_root<F>(&mut self, f: F) -> io::Result<()>
     where
-        F: FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> io::Result<()>,
+        F: FnOnce(
+            &DrawingArea<Typeset<BitMapBackend<'_>>, plotters::coord::Shift>,
+        ) -> io::Result<()>,
     {
         let size = (self.rgb.width as u32, self.rgb.height as u32);
-        let root = BitMapBackend::with_buffer(&mut self.rgb.pixels, size).into_drawing_area();
+        let root =
+            Typeset(BitMapBackend::with_buffer(&mut self.rgb.pixels, size)).into_drawing_area();
         f(&root)?;
         root.present().map_err(plot_error)
     }
@@ -118,6 +123,91 @@ impl Canvas {
             let color = RGBColor(rgb[0], rgb[1], rgb[2]);
             root.draw(&Text::new(text, at, (FONT, size).into_font().color(&color)))
                 .map_err(plot_error)
+        })
+    }
+
+    /// Labels of `size` pixels beside their anchors, none overlapping another, any
+    /// of `avoid` or leaving `bounds` where that can be helped (see
+    /// [`place_labels`]); a label pushed away from its anchor gets a thin leader
+    /// line. Returns the labels' boxes.
+    ///
+    /// # Errors
+    /// If drawing fails.
+    pub fn labels(
+        &mut self,
+        labels: &[((i32, i32), String, [u8; 3])],
+        size: f64,
+        avoid: &[Rect],
+        bounds: Rect,
+    ) -> io::Result<Vec<Rect>> {
+        let anchors: Vec<(i32, i32)> = labels.iter().map(|l| l.0).collect();
+        let sizes: Vec<(i32, i32)> = labels
+            .iter()
+            .map(|l| {
+                let (w, h) = text_box(&l.1, size);
+                (w as i32, h as i32)
+            })
+            .collect();
+        let boxes = place_labels(&anchors, &sizes, avoid, bounds);
+        self.with_root(|root| {
+            for ((anchor, text, rgb), b) in labels.iter().zip(&boxes) {
+                let color = RGBColor(rgb[0], rgb[1], rgb[2]);
+                let near_x = anchor.0.clamp(b.x, b.x + b.w);
+                let near_y = anchor.1.clamp(b.y, b.y + b.h);
+                // A leader only for a label pushed well away: a short one next to a
+                // number would read as a minus sign.
+                if (near_x - anchor.0).abs() + (near_y - anchor.1).abs() > 14 {
+                    root.draw(&PathElement::new(
+                        vec![*anchor, (near_x, near_y)],
+                        ShapeStyle::from(&color.mix(0.6)).stroke_width(1),
+                    ))
+                    .map_err(plot_error)?;
+                }
+                // A pale box behind the number keeps it legible over paths.
+                root.draw(&Rectangle::new(
+                    [(b.x - 1, b.y), (b.x + b.w + 1, b.y + b.h)],
+                    WHITE.mix(0.75).filled(),
+                ))
+                .map_err(plot_error)?;
+                root.draw(&Text::new(
+                    text.as_str(),
+                    (b.x, b.y),
+                    (FONT, size).into_font().color(&color),
+                ))
+                .map_err(plot_error)?;
+            }
+            Ok(())
+        })?;
+        Ok(boxes)
+    }
+
+    /// Filled dots of `radius` pixels centred at each of `at`.
+    ///
+    /// # Errors
+    /// If drawing fails.
+    pub fn dots(&mut self, at: &[(i32, i32)], radius: u32, rgb: [u8; 3]) -> io::Result<()> {
+        self.with_root(|root| {
+            let color = RGBColor(rgb[0], rgb[1], rgb[2]);
+            for &p in at {
+                root.draw(&Circle::new(p, radius, color.filled()))
+                    .map_err(plot_error)?;
+            }
+            Ok(())
+        })
+    }
+
+    /// A line `width` pixels wide through `points`.
+    ///
+    /// # Errors
+    /// If drawing fails.
+    pub fn line(&mut self, points: &[(i32, i32)], width: u32, rgb: [u8; 3]) -> io::Result<()> {
+        self.with_root(|root| {
+            let color = RGBColor(rgb[0], rgb[1], rgb[2]);
+            root.draw(&PathElement::new(
+                points.to_vec(),
+                ShapeStyle::from(&color).stroke_width(width),
+            ))
+            .map_err(plot_error)
         })
     }
 
@@ -166,25 +256,55 @@ fn draw_bars<DB: DrawingBackend>(
         .filter(|v| v.is_finite());
     let (lo, hi) = finite.fold((0.0f64, 0.0f64), |(l, h), v| (l.min(v), h.max(v)));
     let pad = 0.05 * (hi - lo).max(1.0);
-    let mut c = ChartBuilder::on(area)
-        .caption(&chart.caption, (FONT, 15))
+    // The legend is a row of swatches under the caption, above the bars.
+    let legend: Vec<&BarSeries> = chart
+        .series
+        .iter()
+        .filter(|s| !s.label.is_empty())
+        .collect();
+    let legend_px = if legend.is_empty() { 0 } else { 24 };
+    let (top, _) = area.split_vertically(34 + legend_px);
+    top.draw(&Text::new(
+        chart.caption.as_str(),
+        (10, 8),
+        (FONT, 16.0).into_font(),
+    ))
+    .map_err(plot_error)?;
+    let mut x = 70;
+    for s in &legend {
+        let color = palette(s.color);
+        top.draw(&Rectangle::new([(x, 38), (x + 16, 50)], color.filled()))
+            .map_err(plot_error)?;
+        top.draw(&Text::new(
+            s.label.as_str(),
+            (x + 22, 36),
+            (FONT, 14.0).into_font(),
+        ))
+        .map_err(plot_error)?;
+        x += 22 + text_box(&s.label, 14.0).0 as i32 + 24;
+    }
+    let body = area.clone().margin(34 + legend_px, 0, 0, 0);
+    let mut c = ChartBuilder::on(&body)
         .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(60)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
         .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), (lo - pad)..(hi + pad))
         .map_err(plot_error)?;
     c.configure_mesh()
         .disable_x_mesh()
         .x_desc(chart.x_label.as_str())
         .y_desc(chart.y_label.as_str())
+        .label_style((FONT, 13.0))
+        .axis_desc_style((FONT, 15.0))
         .x_labels(n.min(25))
         .x_label_formatter(&|v| format!("{}", v.round() as i64))
+        .y_label_formatter(&|v| tick(*v))
         .draw()
         .map_err(plot_error)?;
     let k = chart.series.len().max(1) as f64;
     let width = 0.8 / k;
     for (j, s) in chart.series.iter().enumerate() {
-        let color = PALETTE[s.color % PALETTE.len()];
+        let color = palette(s.color);
         for (i, &v) in s.values.iter().enumerate() {
             if !v.is_finite() {
                 continue;

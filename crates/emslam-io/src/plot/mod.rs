@@ -1,18 +1,22 @@
 //! Every picture emslam draws that is not a raster map: line charts and heat maps
-//! for the paper's figures ([`charts`]), the stacked per-update panels of
-//! `uncertainty.png` ([`steps`]), drawn with `plotters` into an in-memory RGB
-//! buffer ([`Rgb`]) that is written with [`crate::mapimage::write_png_rgb`], so a
-//! picture appears atomically like every other output.
+//! ([`charts`]: the paper's figures, `uncertainty.png`) and free-form composites
+//! ([`canvas`]: the exploration decisions), drawn with `plotters` into an
+//! in-memory RGB buffer ([`Rgb`]) that is written with
+//! [`crate::mapimage::write_png_rgb`], so a picture appears atomically like every
+//! other output. Legends and labels are placed by [`layout`] so that they hide no
+//! data.
 //!
 //! Text is set in DejaVu Sans, shipped once in `assets/` with its licence and
-//! compiled in: plotting needs no system fonts, so it works headless and in CI.
+//! compiled in, so plotting needs no system fonts and works headless; [`text`]
+//! lays it out glyph by glyph (plotters' own layout loses the side bearings).
 //!
 //! The data is plain numbers, so this module knows nothing of particle filters;
 //! the callers decide what goes in which panel.
 
 pub mod canvas;
 pub mod charts;
-pub mod steps;
+pub mod layout;
+pub mod text;
 
 use std::io;
 use std::path::Path;
@@ -21,7 +25,10 @@ use std::sync::OnceLock;
 use plotters::style::{FontStyle, register_font};
 
 pub use canvas::{Area, BarChart, BarSeries, Canvas};
-pub use steps::{Panel, StepPlot, render_rgb, write_png};
+pub use charts::{
+    Annotation, Band, HeatMap, Marker, MarkerStyle, Panel, PanelLayout, Series, Stroke, heat_maps,
+    line_charts, line_charts_with_layout,
+};
 
 /// Font family name the shipped font is registered under.
 pub const FONT: &str = "sans-serif";

@@ -16,13 +16,14 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 
 use emslam_experiments::explore::{Scored, filter_config, run_scored, setup, trajectories};
+use emslam_experiments::plural;
 use emslam_experiments::simulation::{load_scenario, world_and_start};
 use emslam_explore::{ExploreConfig, Policy};
 use emslam_io::mapimage;
 use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_slam::uncertainty::{UncertaintyConfig, measure_with_map};
 
-use crate::util::{ensure_dir, write_json};
+use crate::util::{commit, ensure_dir, stage, write_json};
 
 /// The policies, as flags.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -271,8 +272,8 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
         .validate()
         .context("invalid command-line parameters")?;
     let (world, start) = world_and_start(&scenario)?;
-    ensure_dir(&args.out)?;
-    let pictures = (!args.no_pictures).then(|| args.out.join("decisions"));
+    let staged = stage(&args.out)?;
+    let pictures = (!args.no_pictures).then(|| staged.path().join("decisions"));
     if let Some(p) = &pictures {
         ensure_dir(p)?;
     }
@@ -288,26 +289,30 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
         ),
         pictures.as_deref(),
     )?;
-    write_outputs(&args.out, &args, &scored)?;
+    write_outputs(staged.path(), &args, &scored)?;
+    commit(staged)?;
     if !args.quiet {
         let e = &scored.exploration;
+        let decisions = e.decisions.len();
+        let paths = e.loop_closing_paths();
+        let revisits = scored.true_revisits;
         println!(
-            "{} policy in `{}`, seed {}: {:?} after {} decisions, {:.1} m, {:.0} m² observed",
+            "{} policy in `{}`, seed {}: {} after {decisions} {}, {:.1} m travelled, {:.0} m² observed",
             Policy::from(args.policy).name(),
             scenario.name,
             args.seed,
-            e.termination,
-            e.decisions.len(),
+            e.termination.describe(),
+            plural(decisions, "decision", "decisions"),
             e.distance_m(),
             e.coverage.last().map_or(0.0, |c| c.observed_m2)
         );
         println!(
-            "map error {:.3} %, trajectory error {:.3} m RMS, {} loop-closing paths ({} stopped by EMMI), {} true revisits",
+            "map error {:.3} %, trajectory error {:.3} m RMS, {paths} loop-closing {} ({} stopped by EMMI), {revisits} true {}",
             100.0 * scored.map.error_rate(),
             scored.ate.translation_m.rms,
-            e.loop_closing_paths(),
+            plural(paths, "path", "paths"),
             e.loop_closures_detected(),
-            scored.true_revisits
+            plural(revisits, "revisit", "revisits")
         );
         eprintln!(
             "outputs in {} ({:.1} s)",

@@ -122,10 +122,9 @@ fn check_flags(args: &FigureArgs) -> anyhow::Result<()> {
 /// Runs `emslam figure`.
 pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
     check_flags(&args)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let staged = crate::util::stage(&args.out)?;
     let out = Output {
-        dir: &args.out,
+        dir: staged.path(),
         stem: args.name.stem(),
     };
     let summary = match args.name {
@@ -145,11 +144,13 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
         }
         FigureName::Exploration => exploration::run(&out, args.seed, args.runs, &progress)?,
     };
+    crate::util::commit(staged)?;
     println!("{summary}");
+    let stem = args.name.stem();
     println!(
         "wrote {} and {}",
-        out.path("png").display(),
-        out.path("csv").display()
+        args.out.join(format!("{stem}.png")).display(),
+        args.out.join(format!("{stem}.csv")).display()
     );
     Ok(ExitCode::SUCCESS)
 }

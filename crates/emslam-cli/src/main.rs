@@ -47,8 +47,8 @@ enum Command {
     /// Explore a simulated world: targets chosen by predicted EMI gain, joint
     /// entropy or nearest frontier, with active loop closing.
     Explore(explore::ExploreArgs),
-    /// The paper's experiments as PNG plots and CSV tables (consistency, limit,
-    /// resolution, alignment).
+    /// The paper's experiments as PNG plots and CSV tables: consistency, limit,
+    /// resolution, alignment, loop, detection, exploration.
     Figure(figure::FigureArgs),
 }
 
@@ -87,10 +87,7 @@ fn main() -> ExitCode {
             }) {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("error: {e}");
-            for cause in e.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
-            }
+            eprint!("{}", util::error_report(&e));
             ExitCode::from(2)
         }
     }

@@ -16,7 +16,7 @@ use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_slam::{MappingSession, RbpfConfig};
 
 use crate::metrics::MetricsRecorder;
-use crate::util::{ensure_dir, peak_rss_bytes, write_json};
+use crate::util::{commit, peak_rss_bytes, stage, write_json};
 
 /// Arguments of `emslam map`.
 #[derive(Args, Debug)]
@@ -84,11 +84,13 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         ..ReadOptions::default()
     };
     let log = read_log(&args.log, &options)?;
-    ensure_dir(&args.out)?;
+    // Everything is written into a staging folder and moved to --out at the end.
+    let staged = stage(&args.out)?;
+    let out = staged.path();
 
     let progress = crate::util::mapping_progress(log.lasers.len(), args.quiet);
     let mut session = MappingSession::new(config.clone())?;
-    let mut metrics = MetricsRecorder::new(&args.out, args.metrics_every, args.em_snapshots);
+    let mut metrics = MetricsRecorder::new(out, args.metrics_every, args.em_snapshots);
     for (i, laser) in log.lasers.iter().enumerate() {
         let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
         metrics.after_scan(session.filter(), i, laser, &report)?;
@@ -105,7 +107,7 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         .filter()
         .best()
         .context("the log produced no filter update")?;
-    write_outputs(&args.out, &log, &trajectory, &best.grid)?;
+    write_outputs(out, &log, &trajectory, &best.grid)?;
     let measures = metrics.finish(session.filter())?;
 
     let stats = session.stats();
@@ -131,7 +133,8 @@ pub fn run(args: MapArgs) -> anyhow::Result<ExitCode> {
         "uncertainty": measures,
         "metrics_time_s": measures["metrics_time_s"],
     });
-    write_json(&args.out.join("summary.json"), &summary)?;
+    write_json(&out.join("summary.json"), &summary)?;
+    commit(staged)?;
     if !args.quiet {
         eprintln!(
             "mapped {} scans ({} updates, {} resamplings) in {:.1} s; outputs in {}",

@@ -1,7 +1,7 @@
 //! `emslam simulate`: a scenario in, a CARMEN log with its ground truth out (the
 //! files are described in [`emslam_experiments::simulation`]).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -71,14 +71,27 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<ExitCode> {
     let (world, start) = world_and_start(&scenario)?;
     let sim = simulate_in(&scenario, &world).context("the simulation failed")?;
     anyhow::ensure!(!sim.steps.is_empty(), "the scenario produced no scans");
-    crate::util::ensure_dir(parent_dir(&args.out))?;
-    write_log(&args.out, &scenario, &sim)?;
+    // The log, its truth and the world map appear together or not at all.
+    let dir = parent_dir(&args.out);
+    let staged = crate::util::stage(dir)?;
+    let name = args
+        .out
+        .file_name()
+        .with_context(|| format!("{} names no file", args.out.display()))?;
+    let staged_log = staged.path().join(name);
+    write_log(&staged_log, &scenario, &sim)?;
+    write_truth(&truth_path(&staged_log), &sim)?;
+    if let Some(res) = args.world_map {
+        write_world_map(&log_stem(&staged_log), &world, start, res)?;
+    }
+    crate::util::commit(staged)?;
     let truth = truth_path(&args.out);
-    write_truth(&truth, &sim)?;
-    let world_map = match args.world_map {
-        Some(res) => Some(write_world_map(&log_stem(&args.out), &world, start, res)?),
-        None => None,
-    };
+    let world_map = args.world_map.map(|_| {
+        dir.join(format!(
+            "{}.world.yaml",
+            log_stem(Path::new(name)).display()
+        ))
+    });
     if !args.quiet {
         let travelled = sim.distance_travelled().last().copied().unwrap_or(0.0);
         let drift = sim.odometry_drift().last().copied().unwrap_or(0.0);

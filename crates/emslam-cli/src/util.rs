@@ -1,4 +1,5 @@
-//! Small helpers shared by subcommands: output directories, JSON files, memory.
+//! Small helpers shared by subcommands: staged output directories, JSON files,
+//! memory, the error report.
 
 use std::path::Path;
 
@@ -8,6 +9,23 @@ use anyhow::Context;
 pub fn ensure_dir(dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create output directory {}", dir.display()))
+}
+
+/// Stages the output directory `out`: the run writes into the returned folder's
+/// `path()`, and its files reach `out` at [`commit`] only (see
+/// [`emslam_io::OutputDir`]), so a run that fails leaves no outputs behind.
+pub fn stage(out: &Path) -> anyhow::Result<emslam_io::OutputDir> {
+    emslam_io::OutputDir::create(out)
+        .with_context(|| format!("cannot prepare the output directory {}", out.display()))
+}
+
+/// Moves a run's staged outputs into place.
+pub fn commit(staged: emslam_io::OutputDir) -> anyhow::Result<()> {
+    let target = staged.target().to_path_buf();
+    staged
+        .commit()
+        .with_context(|| format!("the outputs were not written to {}", target.display()))?;
+    Ok(())
 }
 
 /// Writes `value` as pretty JSON atomically.
@@ -51,5 +69,46 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<emslam_slam::RbpfConfi
                 .with_context(|| format!("in {}", path.display()))
         }
         None => Ok(emslam_slam::RbpfConfig::default()),
+    }
+}
+
+/// The text `main` prints for a failed run: the error, then each cause that says
+/// something new. Libraries often put their source's message into their own (the
+/// file name with the operating system's reason), so a cause whose text was
+/// already printed is left out instead of repeating it.
+pub fn error_report(e: &anyhow::Error) -> String {
+    let mut printed: Vec<String> = Vec::new();
+    let mut out = String::new();
+    for (k, cause) in e.chain().enumerate() {
+        let text = cause.to_string();
+        if printed.iter().any(|p| p.contains(&text)) {
+            continue;
+        }
+        if k == 0 {
+            out.push_str(&format!("error: {text}\n"));
+        } else {
+            out.push_str(&format!("  caused by: {text}\n"));
+        }
+        printed.push(text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_already_said_is_not_repeated() {
+        let os = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let e = anyhow::Error::new(os)
+            .context("x.clf: No such file or directory")
+            .context("cannot read the log");
+        let report = error_report(&e);
+        assert_eq!(
+            report,
+            "error: cannot read the log\n  caused by: x.clf: No such file or directory\n"
+        );
+        assert_eq!(report.matches("No such file").count(), 1);
     }
 }

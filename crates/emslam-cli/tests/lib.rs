@@ -10,6 +10,7 @@ mod demo;
 mod eval_truth;
 mod explore;
 mod figure;
+mod messages;
 mod real_data;
 mod simulate;
 mod uncertainty;

@@ -32,9 +32,13 @@ pub const TIMESTAMP_TOLERANCE_S: f64 = 1e-4;
 pub const DEFAULT_TOLERANCE_CELLS: f64 = 2.0;
 
 /// Scores a trajectory file against a relations file.
-pub fn evaluate(trajectory: &Path, relations: &Path) -> anyhow::Result<RelationErrors> {
+///
+/// # Errors
+/// Unreadable files, and a trajectory of which no pose matches the relations'
+/// timestamps (a score over no relation would read as a perfect one).
+pub fn evaluate(trajectory: &Path, relations_file: &Path) -> anyhow::Result<RelationErrors> {
     let poses = read_trajectory(trajectory)?;
-    let relations = read_relations(relations)?;
+    let relations = read_relations(relations_file)?;
     let poses: Vec<_> = poses.iter().map(|s| (s.timestamp, s.pose)).collect();
     let relations: Vec<PoseRelation> = relations
         .iter()
@@ -44,11 +48,24 @@ pub fn evaluate(trajectory: &Path, relations: &Path) -> anyhow::Result<RelationE
             delta: r.delta,
         })
         .collect();
-    Ok(relative_pose_errors(
-        &poses,
-        &relations,
-        TIMESTAMP_TOLERANCE_S,
-    ))
+    let errors = relative_pose_errors(&poses, &relations, TIMESTAMP_TOLERANCE_S);
+    anyhow::ensure!(
+        errors.matched > 0,
+        "none of the {} relations in {} has both its timestamps among the {} poses of {} \
+         (within {TIMESTAMP_TOLERANCE_S} s): are they of the same log?{}",
+        errors.total,
+        relations_file.display(),
+        poses.len(),
+        trajectory.display(),
+        match (poses.first(), relations.first()) {
+            (Some(p), Some(r)) => format!(
+                " The trajectory starts at t = {:.6}, the first relation is at t = {:.6}.",
+                p.0, r.t1
+            ),
+            _ => String::new(),
+        }
+    );
+    Ok(errors)
 }
 
 /// Ground truth from a `timestamp x y theta` file or from the TRUEPOS lines of a

@@ -100,6 +100,19 @@ pub enum Termination {
     Stalled,
 }
 
+impl Termination {
+    /// Why the exploration ended, as the end of a sentence ("it …").
+    pub fn describe(self) -> &'static str {
+        match self {
+            Termination::Explored => "explored every reachable frontier",
+            Termination::Distance => "stopped at the distance budget",
+            Termination::Time => "stopped at the time budget",
+            Termination::Decisions => "stopped at the decision budget",
+            Termination::Stalled => "stalled: several paths in a row did not move the robot",
+        }
+    }
+}
+
 /// One executed decision.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Executed {

@@ -10,7 +10,8 @@
 //!   grey-level images, and drawing on them;
 //! - [`plot`]: every chart (line charts, heat maps, measures against the filter
 //!   step), drawn with the one font the repository ships;
-//! - [`atomic`]: write-to-temp-then-rename, so a crash never leaves half a file.
+//! - [`atomic`]: write-to-temp-then-rename for one file, and a staged output
+//!   folder that appears only when every file of a run was written.
 //!
 //! Every parser returns a typed error naming the file (and the line, where there is
 //! one) and never panics on malformed input.
@@ -23,4 +24,4 @@ pub mod plot;
 pub mod relations;
 pub mod trajectory;
 
-pub use atomic::write_atomically;
+pub use atomic::{OutputDir, write_atomically};

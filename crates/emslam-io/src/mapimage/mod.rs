@@ -317,6 +317,41 @@ fn is_image(bytes: &[u8]) -> bool {
     bytes.starts_with(PNG_SIGNATURE) || bytes.starts_with(b"P5") || bytes.starts_with(b"P2")
 }
 
+/// What a file given as a map is, when it is plainly something else (a log or a
+/// bag, the usual mix-up): `None` for anything that may be a map's YAML.
+fn not_a_map(bytes: &[u8]) -> Option<&'static str> {
+    if bytes.starts_with(&[0x1f, 0x8b]) {
+        return Some("a gzip-compressed file (a compressed log?)");
+    }
+    if bytes.starts_with(b"BZh") {
+        return Some("a bzip2-compressed file (a compressed log?)");
+    }
+    if bytes.starts_with(b"\x89MCAP") {
+        return Some("an MCAP file (a ROS 2 bag)");
+    }
+    if bytes.starts_with(b"SQLite format 3\0") {
+        return Some("an SQLite database (a ROS 2 .db3 bag?)");
+    }
+    // A CARMEN log: its first line that is not a comment names a message.
+    let text = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]);
+    let first = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))?;
+    let word = first.split_whitespace().next()?;
+    const CARMEN: [&str; 8] = [
+        "PARAM",
+        "FLASER",
+        "RLASER",
+        "ODOM",
+        "ROBOTLASER1",
+        "RAWLASER1",
+        "TRUEPOS",
+        "SYNC",
+    ];
+    CARMEN.contains(&word).then_some("a CARMEN log")
+}
+
 /// Decodes image bytes (PGM or PNG, by content) to `(width, height, pixels)`.
 fn decode_image_bytes(bytes: &[u8], path: &Path) -> Result<(usize, usize, Vec<u8>), MapError> {
     let name = path.display().to_string();
@@ -369,6 +404,15 @@ fn assemble(meta: yaml::MapMeta, (width, height, pixels): (usize, usize, Vec<u8>
 /// `mode: raw`.
 pub fn read_map(path: &Path) -> Result<MapImage, MapError> {
     let bytes = read_bytes(path)?;
+    if let Some(what) = not_a_map(&bytes) {
+        return Err(MapError::Format {
+            path: path.display().to_string(),
+            message: format!(
+                "this is {what}, not a map: a map is a map_server YAML (with the PGM or \
+                 PNG it names), or a PGM / PNG with a YAML of the same stem beside it"
+            ),
+        });
+    }
     if !is_image(&bytes) {
         let meta = parse_yaml_bytes(&bytes, path)?;
         let image = meta.image.clone().ok_or_else(|| MapError::Format {

@@ -28,24 +28,30 @@ fn a_short_demo_writes_everything() {
         "map.pgm",
         "map.png",
         "map.yaml",
+        "map_errors.png",
+        "expected_map.png",
+        "uncertainty.png",
+        "metrics.csv",
         "report.txt",
         "trajectory.txt",
     ] {
         assert!(files.contains(&f.to_string()), "{f} missing from {files:?}");
     }
+    // No loop in 40 s: no snapshots around a closure, and the report says why.
+    assert!(!files.iter().any(|f| f.starts_with("em_")), "{files:?}");
     let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
     for needle in [
-        "scans",
-        "odometry drift",
-        "odometry",
-        "filter",
-        "map error",
-        "wall time",
+        "What happened",
+        "odometry drifted",
+        "no loop to close",
+        "the filter:",
+        "contradict the world",
+        "Wall time",
     ] {
         assert!(report.contains(needle), "{needle}: {report}");
     }
     // 40 s at 5 Hz: 201 scans, all of them in the trajectory; the outputs evaluate.
-    assert!(report.contains("201 scans"), "{report}");
+    assert!(report.contains("(201 laser scans)"), "{report}");
     // The filter's world frame is the odometry frame at the first scan, which the
     // simulator starts at the true pose: the map needs no alignment to the world.
     let estimate = read_trajectory(&out.join("trajectory.txt")).unwrap();
@@ -67,4 +73,53 @@ fn a_short_demo_writes_everything() {
         "loop",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn the_demo_shows_the_loop_closing() {
+    // One lap and a little more, few particles: the closure at 185 m is in it.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = emslam(&[
+        "demo",
+        "--quiet",
+        "--particles",
+        "6",
+        "--duration",
+        "215",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let files = listing(&out);
+    for f in [
+        "em_before_closure.png",
+        "em_after_closure.png",
+        "uncertainty.png",
+    ] {
+        assert!(files.contains(&f.to_string()), "{f} missing from {files:?}");
+    }
+    let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
+    assert!(report.contains("The loop closed at 18"), "{report}");
+    for detector in ["EMMI rise", "N_eff fall", "particle-area fall"] {
+        assert!(report.contains(detector), "{detector}: {report}");
+    }
+    // Every update measured, the closure flags beside the measures.
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let header = metrics.lines().next().unwrap();
+    for column in [
+        "distance_m",
+        "emmi",
+        "joint_entropy_nats",
+        "n_eff",
+        "particle_area_m2",
+        "closure_emmi",
+    ] {
+        assert!(header.split(',').any(|c| c == column), "{column}: {header}");
+    }
+    assert!(
+        metrics.lines().count() > 400,
+        "{} rows",
+        metrics.lines().count()
+    );
 }

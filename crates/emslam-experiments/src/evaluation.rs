@@ -20,7 +20,9 @@ use emslam_io::carmen::{ReadOptions, read_log};
 use emslam_io::relations::read_relations;
 use emslam_io::trajectory::{Stamped, read_trajectory};
 
-use crate::mapscore::{MapScore, WorldTruth, read_map, score_map, score_map_with_picture};
+use crate::mapscore::{
+    MapScore, WorldTruth, error_picture, read_map, score_map, score_map_with_picture,
+};
 
 /// Timestamps of a relation and of a trajectory entry match within this, seconds.
 pub const TIMESTAMP_TOLERANCE_S: f64 = 1e-4;
@@ -159,8 +161,9 @@ pub fn score_with(
     let Some(path) = error_image else {
         return score_map(img, &truth, world_from_map, tolerance_cells);
     };
-    let (score, rgb) = score_map_with_picture(img, &truth, world_from_map, tolerance_cells)?;
-    emslam_io::mapimage::write_png_rgb(path, img.width, img.height, &rgb)
+    let (score, verdicts) = score_map_with_picture(img, &truth, world_from_map, tolerance_cells)?;
+    error_picture(img, &score, &verdicts)?
+        .write_png(path)
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(score)
 }

@@ -4,6 +4,8 @@
 //! program or a test calls and that return their data; the `emslam` binary only
 //! parses flags into their inputs and reports what they return.
 //!
+//! - [`demo`]: the paper in one run (`emslam demo`): the loop world simulated,
+//!   mapped with every measure, the closure seen in them, the result scored;
 //! - [`simulation`]: scenarios and worlds by name, simulated runs written as CARMEN
 //!   logs with their ground truth;
 //! - [`evaluation`]: relative-pose and absolute trajectory errors, and maps scored
@@ -24,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod decision_picture;
+pub mod demo;
 pub mod evaluation;
 pub mod explore;
 pub mod figure;

@@ -337,6 +337,115 @@ pub fn score_map_with_picture(
     judge(img, truth, world_from_map, tolerance_cells, true)
 }
 
+/// The picture of a map's errors for a person: the map faded to light grey, each
+/// false occupied cell a red dot and each false free cell a blue dot (large enough
+/// to see one cell on a map of a thousand pixels), under a title and a legend that
+/// say what the colours mean, how many there are and what was not scored, with a
+/// scale bar. `verdicts` is [`score_map_with_picture`]'s picture of `img`.
+///
+/// # Errors
+/// If drawing fails or `verdicts` is not the size of `img`.
+pub fn error_picture(
+    img: &MapImage,
+    score: &MapScore,
+    verdicts: &[u8],
+) -> anyhow::Result<emslam_io::plot::Rgb> {
+    use emslam_io::plot::{Area, Canvas, Rgb};
+    anyhow::ensure!(
+        verdicts.len() == 3 * img.width * img.height,
+        "the verdicts are not a picture of the map"
+    );
+    const HEADER: usize = 118;
+    let width = img.width.max(980);
+    let mut canvas = Canvas::new(width, img.height + HEADER)?;
+    let mut faded = Vec::with_capacity(verdicts.len());
+    let (mut false_occupied, mut false_free) = (Vec::new(), Vec::new());
+    for (k, px) in verdicts.chunks(3).enumerate() {
+        let at = ((k % img.width) as i32, (HEADER + k / img.width) as i32);
+        let grey = if px == FALSE_OCCUPIED_RGB {
+            false_occupied.push(at);
+            255
+        } else if px == FALSE_FREE_RGB {
+            false_free.push(at);
+            255
+        } else {
+            px[0]
+        };
+        // Walls stay readable, everything else recedes behind the dots.
+        let v = 255 - ((255 - u32::from(grey)) * 2 / 5) as u8;
+        faded.extend([v, v, v]);
+    }
+    canvas.paste(
+        &Rgb {
+            width: img.width,
+            height: img.height,
+            pixels: faded,
+        },
+        Area {
+            x: 0,
+            y: HEADER,
+            width: img.width,
+            height: img.height,
+        },
+    );
+    canvas.dots(&false_occupied, 3, FALSE_OCCUPIED_RGB)?;
+    canvas.dots(&false_free, 3, FALSE_FREE_RGB)?;
+    let title = format!(
+        "Cells of the map that contradict the world: {:.3} % of {} observed cells",
+        100.0 * score.error_rate(),
+        score.observed
+    );
+    canvas.text(&title, (12, 8), 19.0, [0, 0, 0])?;
+    let lines = [
+        (
+            FALSE_OCCUPIED_RGB,
+            format!(
+                "false occupied ({}): the map draws a wall where the world is free",
+                score.false_occupied
+            ),
+        ),
+        (
+            FALSE_FREE_RGB,
+            format!(
+                "false free ({}): the map sees free space inside a wall or a pillar",
+                score.false_free
+            ),
+        ),
+    ];
+    for (k, (rgb, text)) in lines.iter().enumerate() {
+        let y = 40 + 22 * k as i32;
+        canvas.dots(&[(20, y + 8)], 5, *rgb)?;
+        canvas.text(text, (34, y), 15.0, [0, 0, 0])?;
+    }
+    canvas.text(
+        &format!(
+            "not scored: the {} observed cells within {:.2} m of a wall, where either label is right",
+            score.near_wall, score.tolerance_m
+        ),
+        (34, 84),
+        15.0,
+        [90, 90, 90],
+    )?;
+    // A scale bar of a round length about 120 pixels long.
+    let metres = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0]
+        .into_iter()
+        .find(|m| m / img.resolution >= 100.0)
+        .unwrap_or(200.0);
+    let px = (metres / img.resolution).round() as i32;
+    let (x0, y) = (width as i32 - px - 30, 52);
+    canvas.line(&[(x0, y), (x0 + px, y)], 3, [0, 0, 0])?;
+    for x in [x0, x0 + px] {
+        canvas.line(&[(x, y - 6), (x, y + 6)], 2, [0, 0, 0])?;
+    }
+    canvas.text(
+        &format!("{metres} m"),
+        (x0 + px / 2 - 14, y + 10),
+        15.0,
+        [0, 0, 0],
+    )?;
+    Ok(canvas.into_rgb())
+}
+
 /// Colour of a false occupied cell in [`score_map_with_picture`].
 pub const FALSE_OCCUPIED_RGB: [u8; 3] = [230, 20, 20];
 /// Colour of a false free cell in [`score_map_with_picture`].

@@ -165,6 +165,37 @@ struct Input {
     scan: LaserScan,
 }
 
+/// The distance travelled at each true loop closure of a simulated run, metres:
+/// each return within [`REVISIT_RADIUS_M`] of a place left at least
+/// [`REVISIT_SEPARATION_M`] of travel earlier.
+pub fn true_closures_m(run: &emslam_sim::SimulatedRun) -> Vec<f64> {
+    let closures = run.loop_closures(REVISIT_SEPARATION_M, REVISIT_RADIUS_M);
+    closures
+        .events
+        .iter()
+        .map(|e| closures.distance_travelled_m[e.step])
+        .collect()
+}
+
+/// The joint entropy's map term over one fixed region, the world's bounding box
+/// (the map frame is the world frame: simulated odometry starts at the true pose),
+/// so that it changes with what the particles observe, not with the tiles they
+/// allocate.
+pub fn world_region(world: &emslam_sim::World, resolution: f64) -> JointMapRegion {
+    let b = world.bounds();
+    let cell = |v: f64| (v / resolution).floor() as i32;
+    JointMapRegion::Rect(CellRect {
+        min: CellIndex {
+            x: cell(b.min[0]),
+            y: cell(b.min[1]),
+        },
+        max: CellIndex {
+            x: cell(b.max[0]),
+            y: cell(b.max[1]),
+        },
+    })
+}
+
 /// Runs the ensemble on the simulated `loop` world.
 /// Reports one line per finished realization through `progress`.
 pub fn simulated(spec: &EnsembleSpec, progress: Progress<'_>) -> anyhow::Result<Ensemble> {
@@ -178,31 +209,13 @@ pub fn simulated(spec: &EnsembleSpec, progress: Progress<'_>) -> anyhow::Result<
     let (world, _) = world_and_start(&base)?;
     // The true path does not depend on the seed: the closures are the same for all.
     let truth_run = simulate_in(&base, &world).context("the simulation failed")?;
-    let closures = truth_run.loop_closures(REVISIT_SEPARATION_M, REVISIT_RADIUS_M);
-    let closures_m: Vec<f64> = closures
-        .events
-        .iter()
-        .map(|e| closures.distance_travelled_m[e.step])
-        .collect();
-    let total_m = closures.distance_travelled_m.last().copied().unwrap_or(0.0);
-    // The joint entropy's map term over one fixed region, the world's bounding box
-    // (the map frame is the world frame: odometry starts at the true pose), so that
-    // it changes with what the particles observe, not with the tiles they allocate.
-    let region = {
-        let b = world.bounds();
-        let res = spec.filter.grid.resolution;
-        let cell = |v: f64| (v / res).floor() as i32;
-        JointMapRegion::Rect(CellRect {
-            min: CellIndex {
-                x: cell(b.min[0]),
-                y: cell(b.min[1]),
-            },
-            max: CellIndex {
-                x: cell(b.max[0]),
-                y: cell(b.max[1]),
-            },
-        })
-    };
+    let closures_m = true_closures_m(&truth_run);
+    let total_m = truth_run
+        .distance_travelled()
+        .last()
+        .copied()
+        .unwrap_or(0.0);
+    let region = world_region(&world, spec.filter.grid.resolution);
     let realizations = (0..spec.runs)
         .into_par_iter()
         .map(|r| {

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
+use clap::builder::PossibleValue;
 use clap::{Args, ValueEnum};
 
 use emslam_experiments::figure::{
@@ -57,49 +58,41 @@ pub struct FigureArgs {
     relations: Option<PathBuf>,
 }
 
-/// The figures `emslam figure` can make.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-enum FigureName {
-    /// Fig. 7: a cell's term in the joint entropy vs in the expected map, two particles.
-    Consistency,
-    /// Appendix A, Fig. 10: MI of one 360° scan converging to eq. (15).
-    Limit,
-    /// Fig. 5 (e–h): MI and H of the same scans at cell sizes 1.28 m … 0.0025 m.
-    Resolution,
-    /// Fig. 6: MI of a fused map against injected pose error, per range noise σ.
-    Alignment,
-    /// Fig. 8: EMMI, joint entropy, N_eff and particle area over N realizations on
-    /// two laps of the `loop` world (or a log), mean ± 2σ, with EM snapshots.
-    Loop,
-    /// Loop-closure detection from EMMI, N_eff and particle area over N
-    /// realizations: detection rate, false alarms per 100 m, delay.
-    Detection,
-    /// Section 6.2: EMI, joint-entropy and nearest-frontier exploration of `branches`.
-    Exploration,
+/// A figure as a command-line value: its file stem, with its description as the
+/// value's help.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct FigureName(Figure);
+
+const FIGURE_NAMES: [FigureName; 7] = [
+    FigureName(Figure::ALL[0]),
+    FigureName(Figure::ALL[1]),
+    FigureName(Figure::ALL[2]),
+    FigureName(Figure::ALL[3]),
+    FigureName(Figure::ALL[4]),
+    FigureName(Figure::ALL[5]),
+    FigureName(Figure::ALL[6]),
+];
+
+impl ValueEnum for FigureName {
+    fn value_variants<'a>() -> &'a [Self] {
+        &FIGURE_NAMES
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.0.stem()).help(self.0.description()))
+    }
 }
 
 impl FigureName {
-    fn figure(self) -> Figure {
-        match self {
-            FigureName::Consistency => Figure::Consistency,
-            FigureName::Limit => Figure::Limit,
-            FigureName::Resolution => Figure::Resolution,
-            FigureName::Alignment => Figure::Alignment,
-            FigureName::Loop => Figure::Loop,
-            FigureName::Detection => Figure::Detection,
-            FigureName::Exploration => Figure::Exploration,
-        }
-    }
-
     fn stem(self) -> &'static str {
-        self.figure().stem()
+        self.0.stem()
     }
 }
 
 /// Refuses flags the chosen figure would ignore, so that a typo in a long run is
 /// not found out after it.
 fn check_flags(args: &FigureArgs) -> anyhow::Result<()> {
-    let ensemble = matches!(args.name, FigureName::Loop | FigureName::Detection);
+    let ensemble = matches!(args.name.0, Figure::Loop | Figure::Detection);
     let given = [
         ("--runs", args.runs.is_some()),
         ("--particles", args.particles.is_some()),
@@ -109,7 +102,7 @@ fn check_flags(args: &FigureArgs) -> anyhow::Result<()> {
         ("--log", args.log.is_some()),
     ];
     for (flag, set) in given {
-        let applies = ensemble || (flag == "--runs" && args.name == FigureName::Exploration);
+        let applies = ensemble || (flag == "--runs" && args.name.0 == Figure::Exploration);
         anyhow::ensure!(
             !set || applies,
             "{flag} does not apply to `figure {}`",
@@ -127,22 +120,22 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
         dir: staged.path(),
         stem: args.name.stem(),
     };
-    let summary = match args.name {
-        FigureName::Consistency => consistency::run(&out)?,
-        FigureName::Limit => limit::run(&out)?,
-        FigureName::Resolution => resolution::run(&out, args.seed)?,
-        FigureName::Alignment => alignment::run(&out, args.seed)?,
-        FigureName::Loop | FigureName::Detection => {
+    let summary = match args.name.0 {
+        Figure::Consistency => consistency::run(&out)?,
+        Figure::Limit => limit::run(&out)?,
+        Figure::Resolution => resolution::run(&out, args.seed)?,
+        Figure::Alignment => alignment::run(&out, args.seed)?,
+        Figure::Loop | Figure::Detection => {
             let started = std::time::Instant::now();
             let ensemble = ensemble_of(&args)?;
             let seconds = started.elapsed().as_secs_f64();
-            if args.name == FigureName::Loop {
+            if args.name.0 == Figure::Loop {
                 loops::run(&out, &ensemble, seconds)?
             } else {
                 detection::run(&out, &ensemble, seconds)?
             }
         }
-        FigureName::Exploration => exploration::run(&out, args.seed, args.runs, &progress)?,
+        Figure::Exploration => exploration::run(&out, args.seed, args.runs, &progress)?,
     };
     crate::util::commit(staged)?;
     println!("{summary}");
@@ -170,8 +163,8 @@ fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
         filter,
         laps: args.laps,
         duration_s: args.duration,
-        snapshots: args.name == FigureName::Loop,
-        local_emmi: args.name == FigureName::Detection,
+        snapshots: args.name.0 == Figure::Loop,
+        local_emmi: args.name.0 == Figure::Detection,
     };
     match &args.log {
         Some(log) => ensemble::on_log(&spec, log, args.relations.as_deref(), &progress),

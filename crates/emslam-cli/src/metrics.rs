@@ -256,27 +256,14 @@ impl MetricsRecorder {
     }
 
     fn write_plot(&self) -> anyhow::Result<()> {
-        let column = |f: fn(&Row) -> f64| -> Vec<f64> { self.rows.iter().map(f).collect() };
-        let fired = |f: fn(&ClosureFlags) -> bool| -> Vec<f64> {
-            self.rows
-                .iter()
-                .filter(|r| f(&r.closures))
-                .map(|r| r.distance_m)
-                .collect()
-        };
-        let trace = uncertainty_plot::Trace {
-            distance_m: column(|r| r.distance_m),
-            emmi: column(|r| r.measures.emmi),
-            joint_entropy_nats: column(|r| r.measures.joint_entropy_nats),
-            n_eff: column(|r| r.measures.n_eff),
-            particle_area_m2: column(|r| r.measures.particle_area_m2),
-            particles: self.rows.last().map_or(0, |r| r.measures.particles),
-            resampled_at_m: self.resampling_distances_m.clone(),
-            emmi_detections_m: fired(|c| c.emmi),
-            n_eff_detections_m: fired(|c| c.n_eff),
-            particle_area_detections_m: fired(|c| c.particle_area),
-            true_closures_m: Vec::new(),
-        };
+        let particles = self.rows.last().map_or(0, |r| r.measures.particles);
+        let mut trace = uncertainty_plot::Trace::new(particles, Vec::new());
+        for &d in &self.resampling_distances_m {
+            trace.resampled_at(d);
+        }
+        for r in &self.rows {
+            trace.push(r.distance_m, &r.measures, &r.closures);
+        }
         let path = self.out.join("uncertainty.png");
         uncertainty_plot::render(&trace)
             .and_then(|rgb| rgb.write_png(&path))

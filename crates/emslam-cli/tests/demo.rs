@@ -4,24 +4,24 @@ use emslam_io::trajectory::read_trajectory;
 
 use crate::common::{emslam, listing, stderr};
 
+/// Runs a shortened demo into `dir/demo`, which it returns with its listing.
+fn demo(dir: &std::path::Path, extra: &[&str]) -> (std::path::PathBuf, Vec<String>) {
+    let out = dir.join("demo");
+    let mut args = vec!["demo", "--quiet", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let o = emslam(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let files = listing(&out);
+    (out, files)
+}
+
 #[test]
 fn a_short_demo_writes_everything() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("demo");
-    let o = emslam(&[
-        "demo",
-        "--quiet",
-        "--particles",
-        "3",
-        "--duration",
-        "40",
-        "--seed",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let files = listing(&out);
+    let (out, files) = demo(
+        tmp.path(),
+        &["--particles", "3", "--duration", "40", "--seed", "2"],
+    );
     for f in [
         "loop.clf.gz",
         "loop.truth.txt",
@@ -79,19 +79,7 @@ fn a_short_demo_writes_everything() {
 fn the_demo_shows_the_loop_closing() {
     // One lap and a little more, few particles: the closure at 185 m is in it.
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("demo");
-    let o = emslam(&[
-        "demo",
-        "--quiet",
-        "--particles",
-        "6",
-        "--duration",
-        "215",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let files = listing(&out);
+    let (out, files) = demo(tmp.path(), &["--particles", "6", "--duration", "215"]);
     for f in [
         "em_before_closure.png",
         "em_after_closure.png",

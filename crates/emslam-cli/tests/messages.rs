@@ -19,6 +19,19 @@ fn arc_log(dir: &std::path::Path, n: usize) -> std::path::PathBuf {
     write(dir, "arc.clf", &text)
 }
 
+/// `emslam map LOG --quiet --particles 3 --out OUT`.
+fn map(log: &std::path::Path, out: &std::path::Path) -> std::process::Output {
+    emslam(&[
+        "map",
+        log.to_str().unwrap(),
+        "--quiet",
+        "--particles",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn eval_with_no_matched_relation_fails_before_any_score() {
     let tmp = tempfile::tempdir().unwrap();
@@ -138,30 +151,14 @@ fn a_run_that_fails_part_way_leaves_no_outputs() {
     let log = arc_log(tmp.path(), 10);
     let out = tmp.path().join("out");
     std::fs::create_dir_all(out.join("map.png")).unwrap();
-    let o = emslam(&[
-        "map",
-        log.to_str().unwrap(),
-        "--quiet",
-        "--particles",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = map(&log, &out);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("map.png"), "{}", stderr(&o));
     assert_eq!(listing(&out), ["map.png"]);
     assert_eq!(listing(tmp.path()), ["arc.clf", "out"], "no staging left");
     // The same run into a fresh folder writes everything.
     let out = tmp.path().join("out2");
-    let o = emslam(&[
-        "map",
-        log.to_str().unwrap(),
-        "--quiet",
-        "--particles",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = map(&log, &out);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(listing(&out).contains(&"map.png".to_string()));
 }

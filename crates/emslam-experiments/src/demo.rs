@@ -374,30 +374,14 @@ fn write_metrics(out: &Path, rows: &[Row]) -> anyhow::Result<()> {
 }
 
 fn trace(rows: &[Row], particles: usize, closures_m: &[f64]) -> Trace {
-    let column = |f: fn(&Row) -> f64| -> Vec<f64> { rows.iter().map(f).collect() };
-    let fired = |f: fn(&ClosureFlags) -> bool| -> Vec<f64> {
-        rows.iter()
-            .filter(|r| f(&r.closures))
-            .map(|r| r.distance_m)
-            .collect()
-    };
-    Trace {
-        distance_m: column(|r| r.distance_m),
-        emmi: column(|r| r.measures.emmi),
-        joint_entropy_nats: column(|r| r.measures.joint_entropy_nats),
-        n_eff: column(|r| r.measures.n_eff),
-        particle_area_m2: column(|r| r.measures.particle_area_m2),
-        particles,
-        resampled_at_m: rows
-            .iter()
-            .filter(|r| r.resampled)
-            .map(|r| r.distance_m)
-            .collect(),
-        emmi_detections_m: fired(|c| c.emmi),
-        n_eff_detections_m: fired(|c| c.n_eff),
-        particle_area_detections_m: fired(|c| c.particle_area),
-        true_closures_m: closures_m.to_vec(),
+    let mut trace = Trace::new(particles, closures_m.to_vec());
+    for r in rows {
+        if r.resampled {
+            trace.resampled_at(r.distance_m);
+        }
+        trace.push(r.distance_m, &r.measures, &r.closures);
     }
+    trace
 }
 
 impl Demo {

@@ -9,6 +9,8 @@
 use std::io;
 
 use emslam_io::plot::{Marker, MarkerStyle, Panel, Rgb, Series, Stroke, line_charts};
+use emslam_slam::detect::ClosureFlags;
+use emslam_slam::uncertainty::StepMeasures;
 
 /// The per-update measures of one run, as drawn.
 #[derive(Clone, Debug, Default)]
@@ -35,6 +37,41 @@ pub struct Trace {
     pub particle_area_detections_m: Vec<f64>,
     /// Distances of the true loop closures, metres (empty when not known).
     pub true_closures_m: Vec<f64>,
+}
+
+impl Trace {
+    /// An empty trace of a filter with `particles` particles and the true loop
+    /// closures at `true_closures_m` (empty when not known).
+    pub fn new(particles: usize, true_closures_m: Vec<f64>) -> Trace {
+        Trace {
+            particles,
+            true_closures_m,
+            ..Trace::default()
+        }
+    }
+
+    /// Adds a resampling at `distance_m` (whether or not it was measured).
+    pub fn resampled_at(&mut self, distance_m: f64) {
+        self.resampled_at_m.push(distance_m);
+    }
+
+    /// Adds one measured update at `distance_m` and what the detectors said of it.
+    pub fn push(&mut self, distance_m: f64, m: &StepMeasures, fired: &ClosureFlags) {
+        self.distance_m.push(distance_m);
+        self.emmi.push(m.emmi);
+        self.joint_entropy_nats.push(m.joint_entropy_nats);
+        self.n_eff.push(m.n_eff);
+        self.particle_area_m2.push(m.particle_area_m2);
+        for (on, list) in [
+            (fired.emmi, &mut self.emmi_detections_m),
+            (fired.n_eff, &mut self.n_eff_detections_m),
+            (fired.particle_area, &mut self.particle_area_detections_m),
+        ] {
+            if on {
+                list.push(distance_m);
+            }
+        }
+    }
 }
 
 /// Image size of [`render`], pixels.

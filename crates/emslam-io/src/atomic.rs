@@ -259,7 +259,7 @@ fn sync_dir(dir: &Path) {
 mod tests {
     use super::*;
 
-    fn entries(dir: &Path) -> Vec<String> {
+    pub(super) fn entries(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -322,15 +322,7 @@ mod tests {
 #[cfg(test)]
 mod output_dir_tests {
     use super::*;
-
-    fn names(dir: &Path) -> Vec<String> {
-        let mut v: Vec<String> = std::fs::read_dir(dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        v.sort();
-        v
-    }
+    use tests::entries as names;
 
     #[test]
     fn a_new_folder_appears_whole_at_commit() {

@@ -50,6 +50,33 @@ impl Figure {
         Figure::Exploration,
     ];
 
+    /// What the figure shows, in a line (for `--help`).
+    pub fn description(self) -> &'static str {
+        match self {
+            Figure::Consistency => {
+                "Fig. 7: a cell's term in the joint entropy vs in the expected map, two particles"
+            }
+            Figure::Limit => "Appendix A, Fig. 10: MI of one 360° scan converging to eq. (15)",
+            Figure::Resolution => {
+                "Fig. 5 (e–h): MI and H of the same scans at cell sizes 1.28 m … 0.0025 m"
+            }
+            Figure::Alignment => {
+                "Fig. 6: MI of a fused map against injected pose error, per range noise σ"
+            }
+            Figure::Loop => {
+                "Fig. 8: EMMI, joint entropy, N_eff and particle area over N realizations on two \
+                 laps of the `loop` world (or a log), mean and 2.5–97.5 % band, with EM snapshots"
+            }
+            Figure::Detection => {
+                "Loop-closure detection from EMMI, N_eff and particle area over N realizations: \
+                 operating curves, false alarms per 100 m, delay"
+            }
+            Figure::Exploration => {
+                "Section 6.2: EMI, joint-entropy and nearest-frontier exploration of `branches`"
+            }
+        }
+    }
+
     /// The stem of the figure's files (`loop.png`, `loop.csv`, …).
     pub fn stem(self) -> &'static str {
         match self {

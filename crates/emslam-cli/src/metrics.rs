@@ -51,7 +51,6 @@ pub struct MetricsRecorder {
     config: UncertaintyConfig,
     detectors: LoopClosureDetectors,
     rows: Vec<Row>,
-    resampling_updates: Vec<usize>,
     resampling_distances_m: Vec<f64>,
     distance_m: f64,
     previous_odometry: Option<[f64; 2]>,
@@ -73,7 +72,6 @@ impl MetricsRecorder {
             detectors: LoopClosureDetectors::new(&DetectorsConfig::default())
                 .expect("the default detectors are valid"),
             rows: Vec::new(),
-            resampling_updates: Vec::new(),
             resampling_distances_m: Vec::new(),
             distance_m: 0.0,
             previous_odometry: None,
@@ -107,7 +105,6 @@ impl MetricsRecorder {
             return Ok(());
         };
         if report.resampled {
-            self.resampling_updates.push(update);
             self.resampling_distances_m.push(self.distance_m);
         }
         let due = |k: usize| k > 0 && update % k == 0;

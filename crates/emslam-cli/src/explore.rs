@@ -17,10 +17,10 @@ use clap::{Args, ValueEnum};
 
 use emslam_experiments::explore::{Scored, filter_config, run_scored, setup, trajectories};
 use emslam_experiments::plural;
-use emslam_experiments::simulation::{load_scenario, world_and_start};
+use emslam_experiments::simulation::{load_scenario, world_and_start, write_maps};
 use emslam_explore::{ExploreConfig, Policy};
 use emslam_io::mapimage;
-use emslam_io::trajectory::{Stamped, write_trajectory};
+use emslam_io::trajectory::write_trajectory;
 use emslam_slam::uncertainty::{UncertaintyConfig, measure_with_map};
 
 use crate::util::{commit, ensure_dir, stage, write_json};
@@ -141,16 +141,8 @@ fn write_outputs(out: &Path, args: &ExploreArgs, s: &Scored) -> anyhow::Result<(
     let filter = e.session.filter();
     let best = filter.best().context("no particle")?;
     let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
-    mapimage::write_pgm_yaml(out, "map", &image)
-        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
     let (estimate, truth) = trajectories(e);
-    let mut rgb = mapimage::rgb_from_image(&image);
-    let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
-    mapimage::draw_polyline(&mut rgb, &image, &xy(&truth), [40, 170, 40]);
-    mapimage::draw_polyline(&mut rgb, &image, &xy(&estimate), [220, 30, 30]);
-    let png = out.join("map.png");
-    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
-        .with_context(|| format!("cannot write {}", png.display()))?;
+    write_maps(out, &image, &estimate, &truth)?;
     let (_, em) = measure_with_map(filter, &UncertaintyConfig::default())
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     if let Some(em_image) = mapimage::image_from_expected_map(&em, 10) {

@@ -22,7 +22,7 @@ use anyhow::Context;
 use emslam_core::Pose2;
 use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
 use emslam_io::carmen::{ReadOptions, read_log};
-use emslam_io::mapimage::{self, MapImage};
+use emslam_io::mapimage;
 use emslam_io::trajectory::{Stamped, write_trajectory};
 use emslam_sim::{Scenario, simulate_in};
 use emslam_slam::detect::{ClosureFlags, DetectorsConfig, LoopClosureDetectors};
@@ -35,7 +35,8 @@ use crate::figure::ensemble::{true_closures_m, world_region};
 use crate::mapscore::MapScore;
 use crate::plural;
 use crate::simulation::{
-    LapEnd, drift_at_lap_end, lap_length, truth_path, world_and_start, write_log, write_truth,
+    LapEnd, drift_at_lap_end, lap_length, truth_path, world_and_start, write_log, write_maps,
+    write_truth,
 };
 use crate::uncertainty_plot::{self, Trace};
 
@@ -258,6 +259,9 @@ pub fn run(
     let best = filter.best().context("the log produced no filter update")?;
     let image = mapimage::image_from_grid(&best.grid, MARGIN_CELLS).context("the map is empty")?;
     write_maps(out, &image, &estimate, &truth)?;
+    let traj = out.join("trajectory.txt");
+    emslam_io::write_atomically(&traj, |w| write_trajectory(w, &estimate))
+        .with_context(|| format!("cannot write {}", traj.display()))?;
     let (_, em) =
         measure_with_map(filter, &measures_config).context("cannot measure the final particles")?;
     let em_image = mapimage::image_from_expected_map(&em, MARGIN_CELLS)
@@ -314,28 +318,6 @@ fn write_em(out: &Path, name: &str, em: &emslam_core::expected::ExpectedMap) -> 
         mapimage::image_from_expected_map(em, MARGIN_CELLS).context("the expected map is empty")?;
     mapimage::write_png_gray(&path, img.width, img.height, &img.pixels)
         .with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// map.pgm / map.yaml, map.png with the true path green under the estimate red,
-/// and trajectory.txt.
-fn write_maps(
-    out: &Path,
-    image: &MapImage,
-    estimate: &[Stamped],
-    truth: &[Stamped],
-) -> anyhow::Result<()> {
-    mapimage::write_pgm_yaml(out, "map", image)
-        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
-    let mut rgb = mapimage::rgb_from_image(image);
-    let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
-    mapimage::draw_polyline(&mut rgb, image, &xy(truth), [40, 170, 40]);
-    mapimage::draw_polyline(&mut rgb, image, &xy(estimate), [220, 30, 30]);
-    let png = out.join("map.png");
-    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
-        .with_context(|| format!("cannot write {}", png.display()))?;
-    let traj = out.join("trajectory.txt");
-    emslam_io::write_atomically(&traj, |w| write_trajectory(w, estimate))
-        .with_context(|| format!("cannot write {}", traj.display()))
 }
 
 fn write_metrics(out: &Path, rows: &[Row]) -> anyhow::Result<()> {

@@ -213,6 +213,29 @@ pub fn write_log(path: &Path, scenario: &Scenario, run: &SimulatedRun) -> anyhow
     .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// The map files of a simulated run: map.pgm + map.yaml, and map.png with the
+/// true path green under the estimated one red.
+///
+/// # Errors
+/// When a file cannot be written.
+pub fn write_maps(
+    out: &Path,
+    image: &emslam_io::mapimage::MapImage,
+    estimate: &[Stamped],
+    truth: &[Stamped],
+) -> anyhow::Result<()> {
+    use emslam_io::mapimage;
+    mapimage::write_pgm_yaml(out, "map", image)
+        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
+    let mut rgb = mapimage::rgb_from_image(image);
+    let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
+    mapimage::draw_polyline(&mut rgb, image, &xy(truth), [40, 170, 40]);
+    mapimage::draw_polyline(&mut rgb, image, &xy(estimate), [220, 30, 30]);
+    let png = out.join("map.png");
+    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
+        .with_context(|| format!("cannot write {}", png.display()))
+}
+
 /// The true robot pose at every scan.
 pub fn truth_of(run: &SimulatedRun) -> Vec<Stamped> {
     run.steps

@@ -15,10 +15,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
+use emslam_core::cancel::Cancel;
 use emslam_experiments::explore::{Scored, filter_config, run_scored, setup, trajectories};
 use emslam_experiments::plural;
 use emslam_experiments::simulation::{load_scenario, world_and_start, write_maps};
-use emslam_explore::{ExploreConfig, Policy};
+use emslam_explore::{ExploreConfig, Policy, Termination};
 use emslam_io::mapimage;
 use emslam_io::trajectory::write_trajectory;
 use emslam_slam::uncertainty::{UncertaintyConfig, measure_with_map};
@@ -55,7 +56,12 @@ decisions.csv (every candidate of every decision: kind, target, path length, EMI
 joint-entropy gain, both utilities, chosen), paths.csv (how each chosen path ended),
 coverage.csv (observed area against distance), decisions/decision_NNN.png (Fig. 9:
 the map with numbered targets, both utilities, predicted expected maps of the best
-targets) and summary.json (distance, map error, trajectory error, loop closures).")]
+targets) and summary.json (distance, map error, trajectory error, loop closures).
+
+Ctrl-C (SIGINT) or SIGTERM stops the exploration at the next simulated scan or decision and
+writes the outputs of the run so far, with \"interrupted\": true and the last scan in
+summary.json; the exit status is then 130 (SIGINT) or 143 (SIGTERM). A second Ctrl-C quits at
+once.")]
 pub struct ExploreArgs {
     /// A built-in world (its scenario gives the start, laser, odometry and robot)
     /// or a scenario TOML file.
@@ -103,12 +109,7 @@ pub struct ExploreArgs {
 /// The exploration configuration: defaults (or the file), then the flags.
 fn explore_config(args: &ExploreArgs) -> anyhow::Result<ExploreConfig> {
     let mut c = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
-            toml::from_str::<ExploreConfig>(&text)
-                .with_context(|| format!("in {}", path.display()))?
-        }
+        Some(path) => ExploreConfig::from_toml_file(path)?,
         None => ExploreConfig::default(),
     };
     if let Some(d) = args.max_distance {
@@ -140,16 +141,13 @@ fn write_outputs(out: &Path, args: &ExploreArgs, s: &Scored) -> anyhow::Result<(
     let e = &s.exploration;
     let filter = e.session.filter();
     let best = filter.best().context("no particle")?;
-    let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
     let (estimate, truth) = trajectories(e);
-    write_maps(out, &image, &estimate, &truth)?;
+    write_maps(out, &best.grid, &estimate, &truth)?;
     let (_, em) = measure_with_map(filter, &UncertaintyConfig::default())
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    if let Some(em_image) = mapimage::image_from_expected_map(&em, 10) {
-        let p = out.join("expected_map.png");
-        mapimage::write_png_gray(&p, em_image.width, em_image.height, &em_image.pixels)
-            .with_context(|| format!("cannot write {}", p.display()))?;
-    }
+    let p = out.join("expected_map.png");
+    mapimage::write_expected_map_picture(&p, &em, 10, &mapimage::Picture::default())
+        .with_context(|| format!("cannot write {}", p.display()))?;
     for (name, v) in [("trajectory.txt", &estimate), ("truth.txt", &truth)] {
         let p = out.join(name);
         emslam_io::write_atomically(&p, |w| write_trajectory(w, v))
@@ -234,6 +232,8 @@ pub fn summary_json(args: &ExploreArgs, s: &Scored) -> serde_json::Value {
         "particles": args.particles,
         "resolution_m": args.resolution,
         "termination": e.termination,
+        "interrupted": e.termination == Termination::Interrupted,
+        "last_scan": e.steps.len().checked_sub(1),
         "distance_m": e.distance_m(),
         "time_s": e.steps.last().map_or(0.0, |st| st.timestamp),
         "scans": e.steps.len(),
@@ -253,8 +253,8 @@ pub fn summary_json(args: &ExploreArgs, s: &Scored) -> serde_json::Value {
     })
 }
 
-/// Runs `emslam explore`.
-pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
+/// Runs `emslam explore`; `cancel` stops it (see the command's help).
+pub fn run(args: ExploreArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let config = explore_config(&args)?;
     let filter = filter_config(args.particles, args.resolution, args.seed)?;
@@ -280,9 +280,20 @@ pub fn run(args: ExploreArgs) -> anyhow::Result<ExitCode> {
             args.seed,
         ),
         pictures.as_deref(),
+        cancel,
     )?;
     write_outputs(staged.path(), &args, &scored)?;
     commit(staged)?;
+    if let (Termination::Interrupted, Err(c)) = (scored.exploration.termination, cancel.check()) {
+        eprintln!(
+            "{}: exploration stopped after {} decisions and {:.1} m; outputs of the run so far in {} (\"interrupted\": true in summary.json)",
+            crate::interrupt::signal_name(c),
+            scored.exploration.decisions.len(),
+            scored.exploration.distance_m(),
+            args.out.display()
+        );
+        return Ok(crate::interrupt::exit_code(c));
+    }
     if !args.quiet {
         let e = &scored.exploration;
         let decisions = e.decisions.len();

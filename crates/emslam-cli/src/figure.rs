@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::builder::PossibleValue;
 use clap::{Args, ValueEnum};
+use emslam_core::cancel::Cancel;
 
 use emslam_experiments::figure::{
     Figure, Output, alignment, consistency, detection, ensemble, exploration, limit, loops,
@@ -21,6 +22,9 @@ fn progress(line: &str) {
 
 /// Arguments of `emslam figure`.
 #[derive(Args, Debug)]
+#[command(after_help = "\
+Ctrl-C (SIGINT) or SIGTERM stops every run at its next scan and writes nothing (a figure of
+part of its runs is not the figure); the exit status is 130 (SIGINT) or 143 (SIGTERM).")]
 pub struct FigureArgs {
     /// Which figure to make.
     #[arg(value_enum)]
@@ -112,30 +116,28 @@ fn check_flags(args: &FigureArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `emslam figure`.
-pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
+/// Runs `emslam figure`; `cancel` stops it (see the command's help).
+pub fn run(args: FigureArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     check_flags(&args)?;
     let staged = crate::util::stage(&args.out)?;
     let out = Output {
         dir: staged.path(),
         stem: args.name.stem(),
     };
-    let summary = match args.name.0 {
-        Figure::Consistency => consistency::run(&out)?,
-        Figure::Limit => limit::run(&out)?,
-        Figure::Resolution => resolution::run(&out, args.seed)?,
-        Figure::Alignment => alignment::run(&out, args.seed)?,
-        Figure::Loop | Figure::Detection => {
-            let started = std::time::Instant::now();
-            let ensemble = ensemble_of(&args)?;
-            let seconds = started.elapsed().as_secs_f64();
-            if args.name.0 == Figure::Loop {
-                loops::run(&out, &ensemble, seconds)?
-            } else {
-                detection::run(&out, &ensemble, seconds)?
-            }
+    let summary = match draw(&args, &out, cancel) {
+        Ok(summary) => summary,
+        Err(_) if cancel.is_cancelled() => {
+            // A figure of part of its realizations is not the figure: the staged
+            // folder is dropped, so nothing is written.
+            drop(staged);
+            let c = cancel.check().expect_err("cancelled");
+            eprintln!(
+                "{}: stopped; the figure needs all its runs, so nothing was written",
+                crate::interrupt::signal_name(c)
+            );
+            return Ok(crate::interrupt::exit_code(c));
         }
-        Figure::Exploration => exploration::run(&out, args.seed, args.runs, &progress)?,
+        Err(e) => return Err(e),
     };
     crate::util::commit(staged)?;
     println!("{summary}");
@@ -148,8 +150,29 @@ pub fn run(args: FigureArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Computes the figure `args` names and writes it into `out`; returns its summary.
+fn draw(args: &FigureArgs, out: &Output<'_>, cancel: &Cancel) -> anyhow::Result<String> {
+    Ok(match args.name.0 {
+        Figure::Consistency => consistency::run(out)?,
+        Figure::Limit => limit::run(out)?,
+        Figure::Resolution => resolution::run(out, args.seed)?,
+        Figure::Alignment => alignment::run(out, args.seed)?,
+        Figure::Loop | Figure::Detection => {
+            let started = std::time::Instant::now();
+            let ensemble = ensemble_of(args, cancel)?;
+            let seconds = started.elapsed().as_secs_f64();
+            if args.name.0 == Figure::Loop {
+                loops::run(out, &ensemble, seconds)?
+            } else {
+                detection::run(out, &ensemble, seconds)?
+            }
+        }
+        Figure::Exploration => exploration::run(out, args.seed, args.runs, cancel, &progress)?,
+    })
+}
+
 /// The realizations `loop` and `detection` are computed from.
-fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
+fn ensemble_of(args: &FigureArgs, cancel: &Cancel) -> anyhow::Result<ensemble::Ensemble> {
     let mut filter = crate::util::load_config(args.config.as_deref())?;
     if let Some(n) = args.particles {
         filter.particles = n;
@@ -165,6 +188,7 @@ fn ensemble_of(args: &FigureArgs) -> anyhow::Result<ensemble::Ensemble> {
         duration_s: args.duration,
         snapshots: args.name.0 == Figure::Loop,
         local_emmi: args.name.0 == Figure::Detection,
+        cancel: cancel.clone(),
     };
     match &args.log {
         Some(log) => ensemble::on_log(&spec, log, args.relations.as_deref(), &progress),

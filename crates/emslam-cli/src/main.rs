@@ -1,14 +1,18 @@
 //! `emslam`: the command line. Subcommands only parse arguments into library
 //! configurations, call the libraries and report; no algorithm lives here.
 
+mod bag;
 mod bench;
+mod budget;
 mod demo;
 mod eval;
 mod explore;
 mod figure;
 mod info;
+mod interrupt;
 mod map;
 mod metrics;
+mod record;
 mod simulate;
 mod util;
 
@@ -30,14 +34,15 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Map a CARMEN log (plain, .gz or .bz2) with the particle filter.
+    /// Map a CARMEN log (plain, .gz or .bz2) or a ROS 2 bag with the particle filter.
     Map(map::MapArgs),
     /// Score a trajectory against ground-truth relations (Kümmerle et al. 2009)
     /// or a simulated truth, or a map against a simulated world.
     Eval(eval::EvalArgs),
     /// Simulate a robot in a 2-D world: a CARMEN log with ground truth.
     Simulate(simulate::SimulateArgs),
-    /// Simulate two laps of `loop`, map them and report how well it went.
+    /// The paper in one run, no data needed: two simulated laps of `loop` mapped
+    /// with every uncertainty measure, the loop closure seen in them, the result scored.
     Demo(demo::DemoArgs),
     /// Time `emslam map` over particle counts and resolutions.
     Bench(bench::BenchArgs),
@@ -63,15 +68,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
     }
+    // Only the commands that check the flag take over Ctrl-C; the others keep the
+    // default (the process ends at once).
+    let cancel = match &cli.command {
+        Command::Map(_) | Command::Explore(_) | Command::Figure(_) => interrupt::install()?,
+        _ => emslam_core::cancel::Cancel::new(),
+    };
     match cli.command {
-        Command::Map(args) => map::run(args),
+        Command::Map(args) => map::run(args, &cancel),
         Command::Eval(args) => eval::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
         Command::Info(args) => info::run(args),
-        Command::Explore(args) => explore::run(args),
-        Command::Figure(args) => figure::run(args),
+        Command::Explore(args) => explore::run(args, &cancel),
+        Command::Figure(args) => figure::run(args, &cancel),
     }
 }
 

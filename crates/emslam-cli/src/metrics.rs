@@ -1,6 +1,7 @@
 //! The uncertainty measures of `emslam map`: after every due filter update, the
 //! measures of [`emslam_slam::uncertainty`] as one row; at the end `metrics.csv`,
-//! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and `expected_map.png`; on
+//! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and the expected map
+//! (`expected_map.pgm`/`.yaml`/`.png`); on
 //! request, expected-map snapshots `em_XXXXX.png` along the way.
 //!
 //! Each row also goes through the loop-closure detectors of
@@ -32,15 +33,15 @@ const MARGIN_CELLS: usize = 10;
 const FINAL_TIMING_RUNS: usize = 5;
 
 /// One row of `metrics.csv`.
-struct Row {
-    update: usize,
+pub(crate) struct Row {
+    pub(crate) update: usize,
     scan: usize,
     timestamp: f64,
-    distance_m: f64,
-    resampled: bool,
-    n_eff_before_resampling: f64,
-    measures: StepMeasures,
-    closures: ClosureFlags,
+    pub(crate) distance_m: f64,
+    pub(crate) resampled: bool,
+    pub(crate) n_eff_before_resampling: f64,
+    pub(crate) measures: StepMeasures,
+    pub(crate) closures: ClosureFlags,
 }
 
 /// Collects the measures during a mapping run and writes them out at the end.
@@ -80,6 +81,11 @@ impl MetricsRecorder {
             snapshot_s: 0.0,
             snapshots_written: 0,
         }
+    }
+
+    /// The latest row (for `--record`).
+    pub(crate) fn last_row(&self) -> Option<&Row> {
+        self.rows.last()
     }
 
     /// Whether any row is recorded.
@@ -141,10 +147,15 @@ impl MetricsRecorder {
         }
         if let Some(em) = em {
             let started = Instant::now();
-            if let Some(img) = mapimage::image_from_expected_map(&em, MARGIN_CELLS) {
-                let path = self.out.join(format!("em_{update:05}.png"));
-                mapimage::write_png_gray(&path, img.width, img.height, &img.pixels)
-                    .with_context(|| format!("cannot write {}", path.display()))?;
+            let path = self.out.join(format!("em_{update:05}.png"));
+            let written = mapimage::write_expected_map_picture(
+                &path,
+                &em,
+                MARGIN_CELLS,
+                &mapimage::Picture::default(),
+            )
+            .with_context(|| format!("cannot write {}", path.display()))?;
+            if written.is_some() {
                 self.snapshots_written += 1;
             }
             self.snapshot_s += started.elapsed().as_secs_f64();
@@ -152,7 +163,8 @@ impl MetricsRecorder {
         Ok(())
     }
 
-    /// Writes `expected_map.png` (+ `.yaml`) of the final particles and, when rows
+    /// Writes `expected_map.pgm` + `.yaml` (the data) and `expected_map.png` (the
+    /// picture) of the final particles, streamed, and, when rows
     /// were recorded, `metrics.csv` and `uncertainty.png`; returns the summary's
     /// part about the measures.
     pub fn finish(&self, filter: &Rbpf) -> anyhow::Result<serde_json::Value> {
@@ -167,16 +179,24 @@ impl MetricsRecorder {
             .context("cannot measure the final particles")?
             .into_iter()
             .fold(f64::INFINITY, f64::min);
-        let (last, em) =
-            measure_with_map(filter, &self.config).context("cannot measure the final particles")?;
-        let img = mapimage::image_from_expected_map(&em, MARGIN_CELLS)
-            .context("the expected map is empty")?;
-        mapimage::write_png_yaml(&self.out, "expected_map", &img).with_context(|| {
+        let last = measure(filter, &self.config).context("cannot measure the final particles")?;
+        let grids: Vec<&emslam_core::OccupancyGrid> =
+            filter.particles().iter().map(|p| &p.grid).collect();
+        mapimage::write_expected_map_files(
+            &self.out,
+            "expected_map",
+            &grids,
+            &filter.weights(),
+            MARGIN_CELLS,
+            &mapimage::Picture::default(),
+        )
+        .with_context(|| {
             format!(
-                "cannot write expected_map.png / expected_map.yaml in {}",
+                "cannot write expected_map.pgm / .yaml / .png in {}",
                 self.out.display()
             )
-        })?;
+        })?
+        .context("the expected map is empty")?;
         if self.enabled() {
             self.write_csv()?;
             self.write_plot()?;

@@ -41,7 +41,7 @@ use crate::simulation::{
 use crate::uncertainty_plot::{self, Trace};
 
 /// Every file the demo writes, with what it holds.
-pub const FILES: [(&str, &str); 14] = [
+pub const FILES: [(&str, &str); 15] = [
     ("loop.clf.gz", "the simulated CARMEN log"),
     ("loop.truth.txt", "the true pose at every scan"),
     (
@@ -53,11 +53,15 @@ pub const FILES: [(&str, &str); 14] = [
     ("trajectory.txt", "the filter's pose at every scan"),
     (
         "expected_map.png",
-        "the expected map at the end (with expected_map.yaml)",
+        "the expected map at the end, as a picture with a scale bar",
+    ),
+    (
+        "expected_map.pgm",
+        "the expected map at the end, one grey level per cell (with expected_map.yaml)",
     ),
     (
         "expected_map.yaml",
-        "map_server's description of expected_map.png",
+        "map_server's description of expected_map.pgm",
     ),
     (
         "em_before_closure.png",
@@ -258,16 +262,27 @@ pub fn run(
     let filter = session.filter();
     let best = filter.best().context("the log produced no filter update")?;
     let image = mapimage::image_from_grid(&best.grid, MARGIN_CELLS).context("the map is empty")?;
-    write_maps(out, &image, &estimate, &truth)?;
+    write_maps(out, &best.grid, &estimate, &truth)?;
     let traj = out.join("trajectory.txt");
     emslam_io::write_atomically(&traj, |w| write_trajectory(w, &estimate))
         .with_context(|| format!("cannot write {}", traj.display()))?;
-    let (_, em) =
-        measure_with_map(filter, &measures_config).context("cannot measure the final particles")?;
-    let em_image = mapimage::image_from_expected_map(&em, MARGIN_CELLS)
-        .context("the expected map is empty")?;
-    mapimage::write_png_yaml(out, "expected_map", &em_image)
-        .with_context(|| format!("cannot write expected_map.png in {}", out.display()))?;
+    let grids: Vec<&emslam_core::OccupancyGrid> =
+        filter.particles().iter().map(|p| &p.grid).collect();
+    mapimage::write_expected_map_files(
+        out,
+        "expected_map",
+        &grids,
+        &filter.weights(),
+        MARGIN_CELLS,
+        &mapimage::Picture::default(),
+    )
+    .with_context(|| {
+        format!(
+            "cannot write expected_map.pgm / .yaml / .png in {}",
+            out.display()
+        )
+    })?
+    .context("the expected map is empty")?;
     let map = score_with(
         &image,
         &world,
@@ -314,10 +329,10 @@ pub fn run(
 
 fn write_em(out: &Path, name: &str, em: &emslam_core::expected::ExpectedMap) -> anyhow::Result<()> {
     let path = out.join(name);
-    let img =
-        mapimage::image_from_expected_map(em, MARGIN_CELLS).context("the expected map is empty")?;
-    mapimage::write_png_gray(&path, img.width, img.height, &img.pixels)
-        .with_context(|| format!("cannot write {}", path.display()))
+    mapimage::write_expected_map_picture(&path, em, MARGIN_CELLS, &mapimage::Picture::default())
+        .with_context(|| format!("cannot write {}", path.display()))?
+        .context("the expected map is empty")?;
+    Ok(())
 }
 
 fn write_metrics(out: &Path, rows: &[Row]) -> anyhow::Result<()> {

@@ -9,8 +9,9 @@ use std::time::Instant;
 use anyhow::Context;
 
 use emslam_core::Pose2;
+use emslam_core::cancel::Cancel;
 use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
-use emslam_explore::{Decision, Exploration, ExploreConfig, Policy, Setup, explore};
+use emslam_explore::{Decision, Exploration, ExploreConfig, Policy, Setup, explore_until};
 use emslam_io::mapimage;
 use emslam_io::trajectory::Stamped;
 use emslam_sim::{Scenario, World};
@@ -92,9 +93,14 @@ pub fn setup<'a>(
 }
 
 /// Runs one exploration and scores it; with `pictures`, writes a picture per
-/// decision there.
-pub fn run_scored(setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Result<Scored> {
-    run_scored_observing(setup, pictures, &mut |_, _| {})
+/// decision there. `cancel` stops the exploration at its next scan or decision;
+/// the run so far is then scored, with [`emslam_explore::Termination::Interrupted`].
+pub fn run_scored(
+    setup: Setup<'_>,
+    pictures: Option<&Path>,
+    cancel: &Cancel,
+) -> anyhow::Result<Scored> {
+    run_scored_observing(setup, pictures, cancel, &mut |_, _| {})
 }
 
 /// As [`run_scored`], calling `on_decision` with every decision and the filter it
@@ -102,6 +108,7 @@ pub fn run_scored(setup: Setup<'_>, pictures: Option<&Path>) -> anyhow::Result<S
 pub fn run_scored_observing(
     mut setup: Setup<'_>,
     pictures: Option<&Path>,
+    cancel: &Cancel,
     on_decision: &mut dyn FnMut(&Decision, &emslam_slam::Rbpf),
 ) -> anyhow::Result<Scored> {
     let started = Instant::now();
@@ -116,7 +123,7 @@ pub fn run_scored_observing(
             }
             Ok(())
         };
-    let exploration = explore(&setup, &mut observer)?;
+    let exploration = explore_until(&setup, cancel, &mut observer)?;
     score(setup.world, setup.start, exploration, started)
 }
 

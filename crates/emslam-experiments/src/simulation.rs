@@ -213,27 +213,42 @@ pub fn write_log(path: &Path, scenario: &Scenario, run: &SimulatedRun) -> anyhow
     .with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// The map files of a simulated run: map.pgm + map.yaml, and map.png with the
-/// true path green under the estimated one red.
+/// The map files of a simulated run: map.pgm + map.yaml, and map.png (with its
+/// scale bar) with the true path green under the estimated one red.
 ///
 /// # Errors
-/// When a file cannot be written.
+/// When the map is empty or a file cannot be written.
 pub fn write_maps(
     out: &Path,
-    image: &emslam_io::mapimage::MapImage,
+    grid: &emslam_core::grid::OccupancyGrid,
     estimate: &[Stamped],
     truth: &[Stamped],
 ) -> anyhow::Result<()> {
     use emslam_io::mapimage;
-    mapimage::write_pgm_yaml(out, "map", image)
-        .with_context(|| format!("cannot write map.pgm / map.yaml in {}", out.display()))?;
-    let mut rgb = mapimage::rgb_from_image(image);
     let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
-    mapimage::draw_polyline(&mut rgb, image, &xy(truth), [40, 170, 40]);
-    mapimage::draw_polyline(&mut rgb, image, &xy(estimate), [220, 30, 30]);
-    let png = out.join("map.png");
-    mapimage::write_png_rgb(&png, image.width, image.height, &rgb)
-        .with_context(|| format!("cannot write {}", png.display()))
+    let (truth_xy, estimate_xy) = (xy(truth), xy(estimate));
+    let lines = [
+        mapimage::Polyline {
+            points_in_world: &truth_xy,
+            color: [40, 170, 40],
+        },
+        mapimage::Polyline {
+            points_in_world: &estimate_xy,
+            color: [220, 30, 30],
+        },
+    ];
+    let frame = mapimage::grid_frame(grid, 10).context("the map is empty")?;
+    let picture = mapimage::Picture {
+        lines: &lines,
+        ..mapimage::Picture::default()
+    };
+    mapimage::write_grid_files(out, "map", grid, &frame, &picture).with_context(|| {
+        format!(
+            "cannot write map.pgm / map.yaml / map.png in {}",
+            out.display()
+        )
+    })?;
+    Ok(())
 }
 
 /// The true robot pose at every scan.

@@ -48,7 +48,7 @@ pub mod targets;
 
 pub use config::{ExploreConfig, Policy};
 pub use decide::{Decision, DecisionContext, Evaluated, decide};
-pub use run::{Exploration, Setup, Termination, explore};
+pub use run::{Exploration, Setup, Termination, explore, explore_until};
 pub use targets::{Candidate, TargetKind};
 
 /// Errors of an exploration.
@@ -57,6 +57,14 @@ pub enum ExploreError {
     /// A configuration value is out of range.
     #[error("invalid exploration configuration: {0}")]
     Config(String),
+    /// An exploration configuration file does not parse or holds an invalid value.
+    #[error("{path}: {message}")]
+    ConfigFile {
+        /// The file.
+        path: String,
+        /// What is wrong, with the line and column or the field.
+        message: String,
+    },
     /// The filter has processed no scan yet.
     #[error("the filter has no particles yet")]
     NoScan,

@@ -14,6 +14,7 @@
 //! (rayon) with their results collected in seed order, so the outputs do not depend
 //! on the number of threads.
 
+use emslam_core::cancel::Cancel;
 use std::path::Path;
 use std::time::Instant;
 
@@ -68,6 +69,8 @@ pub struct EnsembleSpec {
     pub snapshots: bool,
     /// Also measure the local EMMI ([`local_emmi`]) at every update.
     pub local_emmi: bool,
+    /// Stops every realization at its next scan.
+    pub cancel: Cancel,
 }
 
 /// One measured filter update.
@@ -386,7 +389,7 @@ fn realize(
     progress: Progress<'_>,
 ) -> anyhow::Result<Realization> {
     let started = Instant::now();
-    let with_local = spec.local_emmi;
+    let (with_local, cancel) = (spec.local_emmi, &spec.cancel);
     let config = RbpfConfig {
         seed,
         ..spec.filter.clone()
@@ -401,6 +404,7 @@ fn realize(
     let mut snapshots = Vec::new();
     let mut next_moment = 0;
     for (scan, input) in inputs.iter().enumerate() {
+        cancel.check()?;
         let report = session.process(input.odom_from_robot, input.robot_from_laser, &input.scan);
         let Some(update) = report.update else {
             continue;

@@ -9,6 +9,7 @@
 //! at every decision and at the end.
 
 use anyhow::Context;
+use emslam_core::cancel::Cancel;
 
 use emslam_core::evaluation::MeanStd;
 use emslam_explore::{ExploreConfig, Policy};
@@ -43,10 +44,11 @@ pub struct RunRow {
 }
 
 /// Runs every policy for `runs` seeds from `first_seed`, reporting each finished
-/// run through `progress`.
+/// run through `progress`; `cancel` stops it at the next scan (an error).
 pub fn compute(
     first_seed: u64,
     runs: usize,
+    cancel: &Cancel,
     progress: Progress<'_>,
 ) -> anyhow::Result<(Vec<RunRow>, f64)> {
     anyhow::ensure!(
@@ -69,6 +71,7 @@ pub fn compute(
             }
         };
         for policy in POLICIES {
+            cancel.check()?;
             let filter = filter_config(PARTICLES, RESOLUTION, seed)?;
             // The coverage at each decision (the exploration samples its distance
             // there too), then at the end.
@@ -76,6 +79,7 @@ pub fn compute(
             let scored = run_scored_observing(
                 setup(&world, start, &scenario, filter, &config, policy, seed),
                 None,
+                cancel,
                 &mut |_, f| seen.push(f.best().map_or(0.0, |b| cells.fraction_observed(&b.grid))),
             )
             .with_context(|| format!("{} policy, seed {seed}", policy.name()))?;
@@ -121,10 +125,12 @@ pub fn run(
     out: &Output,
     seed: u64,
     runs: Option<usize>,
+    cancel: &Cancel,
     progress: Progress<'_>,
 ) -> anyhow::Result<String> {
     let runs = runs.unwrap_or(DEFAULT_RUNS);
-    let (rows, world_area) = compute(seed, runs, progress)?;
+    let (rows, world_area) = compute(seed, runs, cancel, progress)?;
+    cancel.check()?;
     let mut csv = Vec::new();
     for r in &rows {
         let s = &r.scored;

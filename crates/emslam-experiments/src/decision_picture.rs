@@ -18,6 +18,8 @@ const WIDTH: usize = 1400;
 const HEIGHT: usize = 900;
 /// The map panel's size, pixels.
 const MAP_BOX: (usize, usize) = (800, 600);
+/// Room under each pasted map for its scale bar, pixels.
+const SCALE_ROOM: usize = 40;
 
 fn gray_to_rgb(img: &MapImage) -> Rgb {
     Rgb {
@@ -60,9 +62,16 @@ pub fn render(d: &Decision, filter: &Rbpf) -> anyhow::Result<Rgb> {
             x: 0,
             y: 30,
             width: MAP_BOX.0,
-            height: MAP_BOX.1 - 30,
+            height: MAP_BOX.1 - 30 - SCALE_ROOM,
         },
     );
+    // Each map is pasted at its own scale, so each gets its own scale bar.
+    let map_h = (image.height as f64 * scale) as usize;
+    canvas.scale_bar(
+        (10, 30 + map_h + 4),
+        image.resolution / scale,
+        (image.width as f64 * scale) as usize,
+    )?;
     let to_pixel = |p: [f64; 2]| -> (i32, i32) {
         let col = (p[0] - image.origin[0]) / image.resolution * scale;
         let row = (image.height as f64 - (p[1] - image.origin[1]) / image.resolution) * scale;
@@ -86,15 +95,23 @@ pub fn render(d: &Decision, filter: &Rbpf) -> anyhow::Result<Rgb> {
             continue;
         };
         let x0 = k * WIDTH / 2;
-        canvas.paste(
+        let em_scale = canvas.paste(
             &gray_to_rgb(&img),
             Area {
                 x: x0 + 10,
                 y: MAP_BOX.1 + 30,
                 width: WIDTH / 2 - 20,
-                height: HEIGHT - MAP_BOX.1 - 35,
+                height: HEIGHT - MAP_BOX.1 - 35 - SCALE_ROOM,
             },
         );
+        canvas.scale_bar(
+            (
+                x0 + 10,
+                MAP_BOX.1 + 30 + (img.height as f64 * em_scale) as usize + 4,
+            ),
+            img.resolution / em_scale,
+            (img.width as f64 * em_scale) as usize,
+        )?;
         em_titles.push((x0 + 10, format!("predicted EM after #{i} (best by {name})")));
     }
 
@@ -133,7 +150,7 @@ pub fn render(d: &Decision, filter: &Rbpf) -> anyhow::Result<Rgb> {
         x: 0,
         y: 30,
         w: MAP_BOX.0 as i32,
-        h: MAP_BOX.1 as i32 - 30,
+        h: map_h as i32,
     };
     canvas.labels(&labels, 14.0, &dots, map_area)?;
     for (x, t) in em_titles {

@@ -22,6 +22,7 @@
 mod pgm;
 mod png_io;
 mod render;
+pub(crate) use render::{metres_label, scale_bar_metres};
 mod yaml;
 
 pub use render::{

@@ -219,7 +219,7 @@ fn polyline_pixels(
 }
 
 /// A round length for a scale bar about a fifth of `width_m` metres: 1, 2 or 5 × 10ⁿ.
-fn scale_bar_metres(width_m: f64) -> f64 {
+pub(crate) fn scale_bar_metres(width_m: f64) -> f64 {
     let target = width_m / 5.0;
     let base = 10f64.powf(target.log10().floor());
     [5.0, 2.0, 1.0]
@@ -229,7 +229,7 @@ fn scale_bar_metres(width_m: f64) -> f64 {
         .unwrap_or(base)
 }
 
-fn metres_label(m: f64) -> String {
+pub(crate) fn metres_label(m: f64) -> String {
     if m >= 1.0 {
         format!("{m:.0} m")
     } else if m >= 0.01 {

@@ -211,6 +211,45 @@ impl Canvas {
         })
     }
 
+    /// The scale bar of a map pasted at `metres_per_pixel` and `width_px` wide: a
+    /// round length about a fifth of the width, drawn like the map pictures' own
+    /// (see [`crate::mapimage::write_picture`]) with its top left corner at `at`.
+    /// Returns the length drawn, metres, and the bar's box (or `None` when the map
+    /// is too narrow for one).
+    ///
+    /// # Errors
+    /// If drawing fails.
+    pub fn scale_bar(
+        &mut self,
+        at: (usize, usize),
+        metres_per_pixel: f64,
+        width_px: usize,
+    ) -> io::Result<Option<(f64, Area)>> {
+        if !(metres_per_pixel.is_finite() && metres_per_pixel > 0.0) {
+            return Ok(None);
+        }
+        let metres = crate::mapimage::scale_bar_metres(width_px as f64 * metres_per_pixel);
+        let bar_px = (metres / metres_per_pixel).round() as u32;
+        if bar_px < 4 {
+            return Ok(None);
+        }
+        let (w, h, pixels) =
+            super::scale_bar_patch(bar_px, &crate::mapimage::metres_label(metres), 1)?;
+        let area = Area {
+            x: at.0,
+            y: at.1,
+            width: w as usize,
+            height: h as usize,
+        };
+        let patch = Rgb {
+            width: area.width,
+            height: area.height,
+            pixels,
+        };
+        self.paste(&patch, area);
+        Ok(Some((metres, area)))
+    }
+
     /// A filled dot of `radius` pixels centred at `at`.
     ///
     /// # Errors
@@ -318,4 +357,33 @@ fn draw_bars<DB: DrawingBackend>(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scale_bar_is_a_round_length_at_the_maps_scale() {
+        let mut canvas = Canvas::new(1200, 300).unwrap();
+        // A 1 000 px map at 5 cm a pixel is 50 m wide: a 10 m bar of 200 px.
+        let (metres, area) = canvas
+            .scale_bar((20, 100), 0.05, 1000)
+            .unwrap()
+            .expect("room for a bar");
+        assert_eq!(metres, 10.0);
+        let rgb = canvas.into_rgb();
+        let dark = |x: usize, y: usize| rgb.pixels[(y * rgb.width + x) * 3] < 60;
+        // The bar's row: black over 200 px from its left end, white after it.
+        let row = (area.y..area.y + area.height)
+            .find(|&y| (area.x + 12..area.x + 200).all(|x| dark(x, y)))
+            .expect("a bar row");
+        let inked = (area.x..area.x + area.width)
+            .filter(|&x| dark(x, row))
+            .count();
+        assert!((200..=204).contains(&inked), "{inked} px of bar");
+        // Too narrow a map gets none.
+        let mut small = Canvas::new(50, 50).unwrap();
+        assert!(small.scale_bar((0, 0), 0.05, 3).unwrap().is_none());
+    }
 }

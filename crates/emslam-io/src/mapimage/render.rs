@@ -3,7 +3,8 @@
 //! a time from a pixel function and streamed into a PGM ([`write_pgm_yaml_rows`], full
 //! resolution: the data) or a PNG picture ([`write_picture`]: for people, shrunk to
 //! at most [`Picture::max_side`] pixels a side, with polylines such as the robot's
-//! path and a scale bar in metres). Peak memory is a few rows of the image, plus the
+//! path and a scale bar in metres, in a white strip under the map so that it hides
+//! no cell). Peak memory is a few rows of the image, plus the
 //! pixels of the polylines and the scale bar's small patch.
 //!
 //! A shrunk picture shows each block of `k × k` cells as its darkest observed cell
@@ -179,8 +180,10 @@ impl Default for Picture<'_> {
 pub struct PictureInfo {
     /// Pixels per row.
     pub width: usize,
-    /// Rows.
+    /// Rows: the map's, and the strip under it that holds the scale bar.
     pub height: usize,
+    /// Rows of the map itself (the picture's first rows).
+    pub map_height: usize,
     /// Cells per pixel side (1: full resolution).
     pub cells_per_pixel: usize,
     /// Metres per pixel side.
@@ -263,8 +266,10 @@ pub fn write_picture(
     let top_left = [origin[0], origin[1] + h as f64 * frame.resolution];
     let lines = polyline_pixels(picture.lines, top_left, metres_per_pixel, out_w, out_h);
 
-    // The scale bar: a patch pasted at the lower left, if the picture has room.
+    // The scale bar: a patch in a white strip under the map, at its left, if the
+    // map is wide enough. Under, not over: pasted on the map it hid its corner.
     let mut bar: Option<(usize, usize, usize, usize, Vec<u8>)> = None;
+    let mut strip_h = 0;
     let mut scale_bar_m = 0.0;
     if picture.scale_bar {
         let length_m = scale_bar_metres(out_w as f64 * metres_per_pixel);
@@ -279,15 +284,17 @@ pub fn write_picture(
         {
             let (pw, ph) = (pw as usize, ph as usize);
             let gap = 8 * (ph / 34).max(1);
-            if pw + gap <= out_w && ph + gap <= out_h {
-                bar = Some((gap, out_h - ph - gap, pw, ph, rgb));
+            if pw + gap <= out_w {
+                strip_h = ph + 2 * gap;
+                bar = Some((gap, out_h + gap, pw, ph, rgb));
                 scale_bar_m = length_m;
             }
         }
     }
 
-    let (Ok(pw), Ok(ph)) = (u32::try_from(out_w), u32::try_from(out_h)) else {
-        return Err(invalid(format!("{out_w} x {out_h} is too large for PNG")));
+    let total_h = out_h + strip_h;
+    let (Ok(pw), Ok(ph)) = (u32::try_from(out_w), u32::try_from(total_h)) else {
+        return Err(invalid(format!("{out_w} x {total_h} is too large for PNG")));
     };
     crate::write_atomically(path, |file| {
         let mut encoder = png::Encoder::new(file, pw, ph);
@@ -322,6 +329,10 @@ pub fn write_picture(
                 rgb[i..i + 3].copy_from_slice(&color);
                 next_line += 1;
             }
+            stream.write_all(&rgb)?;
+        }
+        for r in out_h..total_h {
+            rgb.fill(255);
             if let Some((x0, y0, bw, bh, patch)) = &bar
                 && (*y0..y0 + bh).contains(&r)
             {
@@ -335,7 +346,8 @@ pub fn write_picture(
     })?;
     Ok(PictureInfo {
         width: out_w,
-        height: out_h,
+        height: total_h,
+        map_height: out_h,
         cells_per_pixel: k,
         metres_per_pixel,
         scale_bar_m,
@@ -466,6 +478,8 @@ mod tests {
         .unwrap();
         assert_eq!(info.cells_per_pixel, 1);
         assert_eq!(info.scale_bar_m, 5.0);
+        assert_eq!(info.map_height, 200);
+        assert_eq!(info.height, 200 + 34 + 2 * 8, "a strip under the map");
         let bytes = std::fs::read(&path).unwrap();
         let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes[..]));
         decoder.set_transformations(png::Transformations::normalize_to_color8());
@@ -477,11 +491,15 @@ mod tests {
             assert_eq!(at(col, 99), &[220, 30, 30], "col {col}");
         }
         assert_eq!(at(200, 98), &[254, 254, 254]);
-        // The bar (black) is 50 pixels (5 m) long, near the lower-left corner.
-        let dark = (0..400)
-            .filter(|&c| at(c, 200 - 8 - 34 + 14)[0] == 0)
-            .count();
+        // The bar (black) is 50 pixels (5 m) long, under the map's lower-left
+        // corner, which it leaves as it was.
+        let dark = (0..400).filter(|&c| at(c, 200 + 8 + 14)[0] == 0).count();
         assert!((50..=53).contains(&dark), "{dark}");
+        for row in 150..200 {
+            for col in 0..100 {
+                assert_eq!(at(col, row), &[254, 254, 254], "({col}, {row})");
+            }
+        }
     }
 
     #[test]

@@ -89,6 +89,21 @@ fn the_demo_shows_the_loop_closing() {
     }
     let report = std::fs::read_to_string(out.join("report.txt")).unwrap();
     assert!(report.contains("The loop closed at 18"), "{report}");
+    // The story follows its numbers: the cloud is said to be resampled away only
+    // when the particle area after the closure is under half of what it was.
+    let flat = report.split_whitespace().collect::<Vec<_>>().join(" ");
+    let percent: f64 = flat
+        .split("m² (")
+        .nth(1)
+        .and_then(|t| t.split(" % of what it was").next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or(f64::INFINITY);
+    let told_collapsed = flat.contains("were resampled away");
+    assert_eq!(told_collapsed, percent < 50.0, "{percent} %: {report}");
+    assert!(
+        told_collapsed || flat.contains("did not collapse"),
+        "{report}"
+    );
     for detector in ["EMMI rise", "N_eff fall", "particle-area fall"] {
         assert!(report.contains(detector), "{detector}: {report}");
     }

@@ -86,6 +86,9 @@ pub const FILES: [(&str, &str); 15] = [
     ("report.txt", "what happened, in words and figures"),
 ];
 
+/// The report tells a closure as seen when the particle area after it is below this
+/// fraction of the area before it.
+const COLLAPSE_RATIO: f64 = 0.5;
 /// How much of the run the report compares before and after the closure, metres.
 const AROUND_CLOSURE_M: f64 = 20.0;
 /// The EM snapshots: this far before and after the true closure, metres.
@@ -463,15 +466,30 @@ impl Demo {
                     ,
                     self.snapshot_at("em_before_closure.png"),
                 )));
-                s.push_str(&wrap(&format!(
-                    "At the closure, the particles whose maps did not fit the start lost their \
-                     weight and were resampled away: from 10 m to {AROUND_CLOSURE_M:.0} m after it \
-                     the particle area was {area_after:.3} m² ({}), EMMI {emmi_after:.3} bits/cell \
-                     ({}), and the expected map is sharp (em_after_closure.png{}).",
+                // The story follows the numbers: a cloud that did not shrink to under
+                // half is not told as a closure the filter saw.
+                let collapsed = area_after < COLLAPSE_RATIO * area_before;
+                let numbers = format!(
+                    "from 10 m to {AROUND_CLOSURE_M:.0} m after it the particle area was \
+                     {area_after:.3} m² ({}), EMMI {emmi_after:.3} bits/cell ({})",
                     ratio_words(area_after, area_before),
                     change_words(emmi_after - emmi_before, "bits/cell"),
-                    self.snapshot_at("em_after_closure.png"),
-                )));
+                );
+                s.push_str(&wrap(&if collapsed {
+                    format!(
+                        "At the closure, the particles whose maps did not fit the start lost their \
+                         weight and were resampled away: {numbers}, and the expected map is sharp \
+                         (em_after_closure.png{}).",
+                        self.snapshot_at("em_after_closure.png"),
+                    )
+                } else {
+                    format!(
+                        "The particle cloud did not collapse at the closure: {numbers}; the \
+                         filter did not settle on one explanation of the loop \
+                         (em_after_closure.png{}).",
+                        self.snapshot_at("em_after_closure.png"),
+                    )
+                }));
             }
             None => s.push_str(&wrap(
                 "The run ended before the robot came back to its start: there was no loop to close.",

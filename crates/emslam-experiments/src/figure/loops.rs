@@ -339,8 +339,12 @@ fn write_snapshots(
     for (k, s) in first.snapshots.iter().enumerate() {
         let name = format!("{}_em_{}.png", out.stem, k + 1);
         let path = out.dir.join(&name);
-        emslam_io::mapimage::write_png_gray(&path, s.image.width, s.image.height, &s.image.pixels)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        emslam_io::mapimage::write_image_picture(
+            &path,
+            &s.image,
+            &emslam_io::mapimage::Picture::default(),
+        )
+        .with_context(|| format!("cannot write {}", path.display()))?;
         written.push((name, s.label.clone(), s.distance_m));
     }
     Ok(written)

@@ -658,6 +658,55 @@ pub fn write_expected_map_files(
     write_picture(&dir.join(format!("{stem}.png")), &frame, picture, banded()).map(Some)
 }
 
+/// Writes a grey map image held in memory (as [`image_from_expected_map`] and
+/// [`image_from_grid`] make) as a picture: shrunk, with `picture`'s lines and scale
+/// bar, like every other map picture.
+///
+/// # Errors
+/// `InvalidInput` when the pixels do not fill the image; otherwise as
+/// [`write_picture`].
+pub fn write_image_picture(
+    path: &Path,
+    img: &MapImage,
+    picture: &Picture<'_>,
+) -> io::Result<PictureInfo> {
+    if img.width == 0 || img.height == 0 || img.pixels.len() != img.width * img.height {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "{}: a {} x {} image needs {} pixels, not {}",
+                path.display(),
+                img.width,
+                img.height,
+                img.width * img.height,
+                img.pixels.len()
+            ),
+        ));
+    }
+    // The image's pixels as cells of a lattice whose lower-left cell is (0, 0); the
+    // picture's scale and lines only need the resolution and the origin in metres.
+    let (w, h) = (img.width as i32, img.height as i32);
+    let min = CellIndex {
+        x: (img.origin[0] / img.resolution).round() as i32,
+        y: (img.origin[1] / img.resolution).round() as i32,
+    };
+    let frame = Frame::around(
+        CellRect {
+            min,
+            max: CellIndex {
+                x: min.x + w - 1,
+                y: min.y + h - 1,
+            },
+        },
+        0,
+        img.resolution,
+    );
+    write_picture(path, &frame, picture, |c| {
+        let (col, row) = ((c.x - min.x) as usize, (h - 1 - (c.y - min.y)) as usize);
+        img.pixels[row * img.width + col]
+    })
+}
+
 /// Writes an expected map held in memory as a picture (shrunk, scale bar), cropped
 /// like [`image_from_expected_map`]; `Ok(None)` when nothing is observed.
 ///
@@ -714,6 +763,31 @@ mod tests {
         if let Some(l) = l {
             assert_eq!(pixel_from_log_odds(l, 0.65, 0.196), 204);
         }
+    }
+
+    #[test]
+    fn an_image_picture_holds_the_image_and_a_scale_bar_under_it() {
+        let img = image_from_grid(&sample_grid(), 40).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.png");
+        let bare = Picture {
+            scale_bar: false,
+            ..Picture::default()
+        };
+        let info = write_image_picture(&path, &img, &bare).unwrap();
+        assert_eq!((info.width, info.height), (img.width, img.height));
+        let (w, h, px) = png_io::decode(&std::fs::read(&path).unwrap(), "p").unwrap();
+        assert_eq!((w, h), (img.width, img.height));
+        assert_eq!(px, img.pixels, "pixel for pixel, north up");
+        // With the bar: the same rows on top, the strip below.
+        let info = write_image_picture(&path, &img, &Picture::default()).unwrap();
+        assert_eq!(info.map_height, img.height);
+        assert!(info.height > img.height && info.scale_bar_m > 0.0);
+        let short = MapImage {
+            pixels: vec![0; 3],
+            ..img
+        };
+        assert!(write_image_picture(&path, &short, &bare).is_err());
     }
 
     #[test]

@@ -7,12 +7,10 @@ mod budget;
 mod demo;
 mod eval;
 mod explore;
-mod explore_picture;
 mod figure;
 mod info;
 mod interrupt;
 mod map;
-mod mapscore;
 mod metrics;
 mod record;
 mod simulate;
@@ -43,7 +41,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Simulate a robot in a 2-D world: a CARMEN log with ground truth.
     Simulate(simulate::SimulateArgs),
-    /// Simulate two laps of `loop`, map them and report how well it went.
+    /// The paper in one run, no data needed: two simulated laps of `loop` mapped
+    /// with every uncertainty measure, the loop closure seen in them, the result scored.
     Demo(demo::DemoArgs),
     /// Time `emslam map` over particle counts and resolutions.
     Bench(bench::BenchArgs),
@@ -53,8 +52,8 @@ enum Command {
     /// Explore a simulated world: targets chosen by predicted EMI gain, joint
     /// entropy or nearest frontier, with active loop closing.
     Explore(explore::ExploreArgs),
-    /// The paper's experiments as PNG plots and CSV tables (consistency, limit,
-    /// resolution, alignment).
+    /// The paper's experiments as PNG plots and CSV tables: consistency, limit,
+    /// resolution, alignment, loop, detection, exploration.
     Figure(figure::FigureArgs),
 }
 
@@ -99,10 +98,7 @@ fn main() -> ExitCode {
             }) {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("error: {e}");
-            for cause in e.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
-            }
+            eprint!("{}", util::error_report(&e));
             ExitCode::from(2)
         }
     }

@@ -20,7 +20,7 @@ use emslam_slam::{MappingSession, RbpfConfig};
 
 use crate::interrupt;
 use crate::metrics::MetricsRecorder;
-use crate::util::{ensure_dir, peak_rss_bytes, write_json};
+use crate::util::{commit, peak_rss_bytes, stage, write_json};
 
 /// Arguments of `emslam map`.
 #[derive(Args, Debug)]
@@ -32,8 +32,9 @@ budget stops at once; both exit with status 2, say what to change, and write not
 
 Ctrl-C (SIGINT) or SIGTERM: mapping stops at the next scan and the outputs of the scans
 processed so far are written, with \"interrupted\": true and the last scan in summary.json;
-the exit status is then 130 (SIGINT) or 143 (SIGTERM). A second Ctrl-C quits at once,
-leaving whatever was already written (each file is complete or absent).")]
+the exit status is then 130 (SIGINT) or 143 (SIGTERM). A second Ctrl-C quits at once and
+leaves DIR as it was (the files are staged in a hidden .DIR.emslam-partial-* folder beside
+DIR, which is then left behind).")]
 pub struct MapArgs {
     /// The log: CARMEN text, gzip or bzip2 (detected from the content), or a ROS 2
     /// bag (a rosbag2 folder, or one .mcap or .db3 file).
@@ -130,13 +131,15 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         &config,
     );
     plan.check_estimate(&estimate, &config)?;
-    let created_out = !args.out.exists();
-    ensure_dir(&args.out)?;
+    // Everything is written into a staging folder and moved to --out at the end;
+    // a run that fails (or passes its memory budget) leaves nothing.
+    let staged = stage(&args.out)?;
+    let out = staged.path();
     let mut recording = args.record.start(&log, bag.as_ref())?;
 
     let progress = crate::util::mapping_progress(log.lasers.len(), args.quiet);
     let mut session = MappingSession::new(config.clone())?.with_memory_budget(plan.budget.clone());
-    let mut metrics = MetricsRecorder::new(&args.out, args.metrics_every, args.em_snapshots);
+    let mut metrics = MetricsRecorder::new(out, args.metrics_every, args.em_snapshots);
     let mut interrupted = None;
     for (i, laser) in log.lasers.iter().enumerate() {
         if let Err(c) = cancel.check() {
@@ -146,10 +149,6 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
         if let Err(e) = plan.budget.check() {
             progress.finish_and_clear();
-            metrics.discard();
-            if created_out {
-                let _ = std::fs::remove_dir_all(&args.out);
-            }
             return Err(plan.exceeded(e, &estimate, &config, i + 1, log.lasers.len()));
         }
         metrics.after_scan(session.filter(), i, laser, &report)?;
@@ -176,7 +175,7 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         .filter()
         .best()
         .context("the log produced no filter update")?;
-    write_outputs(&args.out, &log, &trajectory, &best.grid)?;
+    write_outputs(out, &log, &trajectory, &best.grid)?;
     let measures = metrics.finish(session.filter())?;
     let recorded = recording.map(|r| r.finish(session.filter())).transpose()?;
 
@@ -223,7 +222,8 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         "bag": bag.as_ref().map(crate::bag::summary),
         "record": recorded,
     });
-    write_json(&args.out.join("summary.json"), &summary)?;
+    write_json(&out.join("summary.json"), &summary)?;
+    commit(staged)?;
     if let Some((c, _)) = interrupted {
         eprintln!(
             "interrupted: mapped {processed} of {} scans; outputs in {} (\"interrupted\": true in summary.json)",

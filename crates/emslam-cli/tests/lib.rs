@@ -13,6 +13,7 @@ mod eval_truth;
 mod explore;
 mod figure;
 mod limits;
+mod messages;
 mod real_data;
 mod simulate;
 mod uncertainty;

@@ -104,6 +104,7 @@ fn a_run_whose_maps_pass_the_budget_stops_and_writes_nothing() {
     );
     assert!(!e.contains("memory allocation"), "{e}");
     assert!(!out.exists(), "nothing is written: {:?}", listing(&out));
+    assert_eq!(listing(tmp.path()), ["free"], "no staging folder is left");
 }
 
 /// Starts a long mapping run, signals it once scans are flowing, and returns the
@@ -144,6 +145,7 @@ fn ctrl_c_stops_mapping_and_writes_what_was_mapped() {
         }
         let poses = std::fs::read_to_string(out.join("trajectory.txt")).unwrap();
         assert_eq!(poses.lines().count() as u64, processed);
+        assert_eq!(listing(tmp.path()), ["out"], "no staging folder is left");
     }
 }
 
@@ -193,6 +195,29 @@ fn ctrl_c_stops_a_figure_and_leaves_nothing() {
     assert!(latency < 10.0, "{latency} s");
     assert!(e.contains("nothing was written"), "{e}");
     assert!(!out.exists(), "{:?}", listing(&out));
+    assert!(listing(tmp.path()).is_empty(), "{:?}", listing(tmp.path()));
+    // Into a folder that holds an earlier figure: it stays as it was.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("loop.csv"), "earlier\n").unwrap();
+    let (status, _, e) = signal_after(
+        &[
+            "figure",
+            "loop",
+            "--runs",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "-TERM",
+        Duration::from_secs(3),
+    );
+    assert_eq!(status, Some(143), "{e}");
+    assert_eq!(listing(&out), ["loop.csv"]);
+    assert_eq!(
+        std::fs::read_to_string(out.join("loop.csv")).unwrap(),
+        "earlier\n"
+    );
+    assert_eq!(listing(tmp.path()), ["fig"], "no staging folder is left");
 }
 
 #[test]
@@ -220,4 +245,9 @@ fn ctrl_c_stops_an_exploration_and_writes_what_was_explored() {
     for f in ["map.pgm", "map.png", "trajectory.txt", "summary.json"] {
         assert!(out.join(f).is_file(), "{f}");
     }
+    assert_eq!(
+        listing(tmp.path()),
+        ["explore"],
+        "no staging folder is left"
+    );
 }

@@ -12,8 +12,10 @@
 //! - [`trajectory`]: plain-text `timestamp x y theta` trajectories;
 //! - [`mapimage`]: occupancy grids as map_server PGM + YAML and PNG, expected maps as
 //!   grey-level images, and drawing on them;
-//! - [`plot`]: measures against the filter step, as stacked panels in a PNG;
-//! - [`atomic`]: write-to-temp-then-rename, so a crash never leaves half a file.
+//! - [`plot`]: every chart (line charts, heat maps, measures against the filter
+//!   step), drawn with the one font the repository ships;
+//! - [`atomic`]: write-to-temp-then-rename for one file, and a staged output
+//!   folder that appears only when every file of a run was written.
 //!
 //! Every parser returns a typed error naming the file (and the line, where there is
 //! one) and never panics on malformed input.
@@ -29,4 +31,4 @@ pub mod ros;
 pub mod rosbag;
 pub mod trajectory;
 
-pub use atomic::write_atomically;
+pub use atomic::{OutputDir, write_atomically};

@@ -22,6 +22,7 @@
 mod pgm;
 mod png_io;
 mod render;
+pub(crate) use render::{metres_label, scale_bar_metres};
 mod yaml;
 
 pub use render::{
@@ -327,6 +328,41 @@ fn is_image(bytes: &[u8]) -> bool {
     bytes.starts_with(PNG_SIGNATURE) || bytes.starts_with(b"P5") || bytes.starts_with(b"P2")
 }
 
+/// What a file given as a map is, when it is plainly something else (a log or a
+/// bag, the usual mix-up): `None` for anything that may be a map's YAML.
+fn not_a_map(bytes: &[u8]) -> Option<&'static str> {
+    if bytes.starts_with(&[0x1f, 0x8b]) {
+        return Some("a gzip-compressed file (a compressed log?)");
+    }
+    if bytes.starts_with(b"BZh") {
+        return Some("a bzip2-compressed file (a compressed log?)");
+    }
+    if bytes.starts_with(b"\x89MCAP") {
+        return Some("an MCAP file (a ROS 2 bag)");
+    }
+    if bytes.starts_with(b"SQLite format 3\0") {
+        return Some("an SQLite database (a ROS 2 .db3 bag?)");
+    }
+    // A CARMEN log: its first line that is not a comment names a message.
+    let text = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]);
+    let first = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))?;
+    let word = first.split_whitespace().next()?;
+    const CARMEN: [&str; 8] = [
+        "PARAM",
+        "FLASER",
+        "RLASER",
+        "ODOM",
+        "ROBOTLASER1",
+        "RAWLASER1",
+        "TRUEPOS",
+        "SYNC",
+    ];
+    CARMEN.contains(&word).then_some("a CARMEN log")
+}
+
 /// Decodes image bytes (PGM or PNG, by content) to `(width, height, pixels)`.
 fn decode_image_bytes(bytes: &[u8], path: &Path) -> Result<(usize, usize, Vec<u8>), MapError> {
     let name = path.display().to_string();
@@ -379,6 +415,15 @@ fn assemble(meta: yaml::MapMeta, (width, height, pixels): (usize, usize, Vec<u8>
 /// `mode: raw`.
 pub fn read_map(path: &Path) -> Result<MapImage, MapError> {
     let bytes = read_bytes(path)?;
+    if let Some(what) = not_a_map(&bytes) {
+        return Err(MapError::Format {
+            path: path.display().to_string(),
+            message: format!(
+                "this is {what}, not a map: a map is a map_server YAML (with the PGM or \
+                 PNG it names), or a PGM / PNG with a YAML of the same stem beside it"
+            ),
+        });
+    }
     if !is_image(&bytes) {
         let meta = parse_yaml_bytes(&bytes, path)?;
         let image = meta.image.clone().ok_or_else(|| MapError::Format {
@@ -613,6 +658,55 @@ pub fn write_expected_map_files(
     write_picture(&dir.join(format!("{stem}.png")), &frame, picture, banded()).map(Some)
 }
 
+/// Writes a grey map image held in memory (as [`image_from_expected_map`] and
+/// [`image_from_grid`] make) as a picture: shrunk, with `picture`'s lines and scale
+/// bar, like every other map picture.
+///
+/// # Errors
+/// `InvalidInput` when the pixels do not fill the image; otherwise as
+/// [`write_picture`].
+pub fn write_image_picture(
+    path: &Path,
+    img: &MapImage,
+    picture: &Picture<'_>,
+) -> io::Result<PictureInfo> {
+    if img.width == 0 || img.height == 0 || img.pixels.len() != img.width * img.height {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "{}: a {} x {} image needs {} pixels, not {}",
+                path.display(),
+                img.width,
+                img.height,
+                img.width * img.height,
+                img.pixels.len()
+            ),
+        ));
+    }
+    // The image's pixels as cells of a lattice whose lower-left cell is (0, 0); the
+    // picture's scale and lines only need the resolution and the origin in metres.
+    let (w, h) = (img.width as i32, img.height as i32);
+    let min = CellIndex {
+        x: (img.origin[0] / img.resolution).round() as i32,
+        y: (img.origin[1] / img.resolution).round() as i32,
+    };
+    let frame = Frame::around(
+        CellRect {
+            min,
+            max: CellIndex {
+                x: min.x + w - 1,
+                y: min.y + h - 1,
+            },
+        },
+        0,
+        img.resolution,
+    );
+    write_picture(path, &frame, picture, |c| {
+        let (col, row) = ((c.x - min.x) as usize, (h - 1 - (c.y - min.y)) as usize);
+        img.pixels[row * img.width + col]
+    })
+}
+
 /// Writes an expected map held in memory as a picture (shrunk, scale bar), cropped
 /// like [`image_from_expected_map`]; `Ok(None)` when nothing is observed.
 ///
@@ -669,6 +763,31 @@ mod tests {
         if let Some(l) = l {
             assert_eq!(pixel_from_log_odds(l, 0.65, 0.196), 204);
         }
+    }
+
+    #[test]
+    fn an_image_picture_holds_the_image_and_a_scale_bar_under_it() {
+        let img = image_from_grid(&sample_grid(), 40).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.png");
+        let bare = Picture {
+            scale_bar: false,
+            ..Picture::default()
+        };
+        let info = write_image_picture(&path, &img, &bare).unwrap();
+        assert_eq!((info.width, info.height), (img.width, img.height));
+        let (w, h, px) = png_io::decode(&std::fs::read(&path).unwrap(), "p").unwrap();
+        assert_eq!((w, h), (img.width, img.height));
+        assert_eq!(px, img.pixels, "pixel for pixel, north up");
+        // With the bar: the same rows on top, the strip below.
+        let info = write_image_picture(&path, &img, &Picture::default()).unwrap();
+        assert_eq!(info.map_height, img.height);
+        assert!(info.height > img.height && info.scale_bar_m > 0.0);
+        let short = MapImage {
+            pixels: vec![0; 3],
+            ..img
+        };
+        assert!(write_image_picture(&path, &short, &bare).is_err());
     }
 
     #[test]

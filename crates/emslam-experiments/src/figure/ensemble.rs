@@ -35,8 +35,9 @@ use emslam_slam::uncertainty::{
 };
 use emslam_slam::{MappingSession, RbpfConfig};
 
-use crate::eval::ate;
-use crate::simulate::{truth_of, world_and_start};
+use crate::Progress;
+use crate::evaluation::ate;
+use crate::simulation::{truth_of, world_and_start};
 
 /// A true revisit is a return within this distance of a place left at least
 /// [`REVISIT_SEPARATION_M`] of travel earlier (the sim's ground truth).
@@ -167,8 +168,40 @@ struct Input {
     scan: LaserScan,
 }
 
+/// The distance travelled at each true loop closure of a simulated run, metres:
+/// each return within [`REVISIT_RADIUS_M`] of a place left at least
+/// [`REVISIT_SEPARATION_M`] of travel earlier.
+pub fn true_closures_m(run: &emslam_sim::SimulatedRun) -> Vec<f64> {
+    let closures = run.loop_closures(REVISIT_SEPARATION_M, REVISIT_RADIUS_M);
+    closures
+        .events
+        .iter()
+        .map(|e| closures.distance_travelled_m[e.step])
+        .collect()
+}
+
+/// The joint entropy's map term over one fixed region, the world's bounding box
+/// (the map frame is the world frame: simulated odometry starts at the true pose),
+/// so that it changes with what the particles observe, not with the tiles they
+/// allocate.
+pub fn world_region(world: &emslam_sim::World, resolution: f64) -> JointMapRegion {
+    let b = world.bounds();
+    let cell = |v: f64| (v / resolution).floor() as i32;
+    JointMapRegion::Rect(CellRect {
+        min: CellIndex {
+            x: cell(b.min[0]),
+            y: cell(b.min[1]),
+        },
+        max: CellIndex {
+            x: cell(b.max[0]),
+            y: cell(b.max[1]),
+        },
+    })
+}
+
 /// Runs the ensemble on the simulated `loop` world.
-pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
+/// Reports one line per finished realization through `progress`.
+pub fn simulated(spec: &EnsembleSpec, progress: Progress<'_>) -> anyhow::Result<Ensemble> {
     anyhow::ensure!(spec.runs >= 1, "--runs must be at least 1");
     let mut base = Scenario::builtin("loop").context("the built-in loop scenario")?;
     base.path.laps = spec.laps;
@@ -179,31 +212,13 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
     let (world, _) = world_and_start(&base)?;
     // The true path does not depend on the seed: the closures are the same for all.
     let truth_run = simulate_in(&base, &world).context("the simulation failed")?;
-    let closures = truth_run.loop_closures(REVISIT_SEPARATION_M, REVISIT_RADIUS_M);
-    let closures_m: Vec<f64> = closures
-        .events
-        .iter()
-        .map(|e| closures.distance_travelled_m[e.step])
-        .collect();
-    let total_m = closures.distance_travelled_m.last().copied().unwrap_or(0.0);
-    // The joint entropy's map term over one fixed region, the world's bounding box
-    // (the map frame is the world frame: odometry starts at the true pose), so that
-    // it changes with what the particles observe, not with the tiles they allocate.
-    let region = {
-        let b = world.bounds();
-        let res = spec.filter.grid.resolution;
-        let cell = |v: f64| (v / res).floor() as i32;
-        JointMapRegion::Rect(CellRect {
-            min: CellIndex {
-                x: cell(b.min[0]),
-                y: cell(b.min[1]),
-            },
-            max: CellIndex {
-                x: cell(b.max[0]),
-                y: cell(b.max[1]),
-            },
-        })
-    };
+    let closures_m = true_closures_m(&truth_run);
+    let total_m = truth_run
+        .distance_travelled()
+        .last()
+        .copied()
+        .unwrap_or(0.0);
+    let region = world_region(&world, spec.filter.grid.resolution);
     let realizations = (0..spec.runs)
         .into_par_iter()
         .map(|r| {
@@ -234,6 +249,7 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
                 Some(&truth),
                 moments.as_deref(),
                 region,
+                progress,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -246,10 +262,12 @@ pub fn simulated(spec: &EnsembleSpec) -> anyhow::Result<Ensemble> {
 }
 
 /// Runs the ensemble on a CARMEN log; revisits from `relations` when given.
+/// Reports one line per finished realization through `progress`.
 pub fn on_log(
     spec: &EnsembleSpec,
     log: &Path,
     relations: Option<&Path>,
+    progress: Progress<'_>,
 ) -> anyhow::Result<Ensemble> {
     anyhow::ensure!(spec.runs >= 1, "--runs must be at least 1");
     let data = read_log(
@@ -303,6 +321,7 @@ pub fn on_log(
                 None,
                 moments.as_deref(),
                 JointMapRegion::AllocatedTiles,
+                progress,
             )
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -367,12 +386,13 @@ fn realize(
     truth: Option<&[Stamped]>,
     moments: Option<&[(String, f64)]>,
     joint_map_region: JointMapRegion,
+    progress: Progress<'_>,
 ) -> anyhow::Result<Realization> {
-    let (filter, with_local, cancel) = (&spec.filter, spec.local_emmi, &spec.cancel);
     let started = Instant::now();
+    let (with_local, cancel) = (spec.local_emmi, &spec.cancel);
     let config = RbpfConfig {
         seed,
-        ..filter.clone()
+        ..spec.filter.clone()
     };
     config.validate().context("invalid parameters")?;
     let measures_config = UncertaintyConfig {
@@ -459,10 +479,10 @@ fn realize(
         None => None,
     };
     let seconds = started.elapsed().as_secs_f64();
-    eprintln!(
+    progress(&format!(
         "realization seed {seed}: {} updates in {seconds:.1} s",
         samples.len()
-    );
+    ));
     Ok(Realization {
         seed,
         samples,

@@ -337,6 +337,115 @@ pub fn score_map_with_picture(
     judge(img, truth, world_from_map, tolerance_cells, true)
 }
 
+/// The picture of a map's errors for a person: the map faded to light grey, each
+/// false occupied cell a red dot and each false free cell a blue dot (large enough
+/// to see one cell on a map of a thousand pixels), under a title and a legend that
+/// say what the colours mean, how many there are and what was not scored, with a
+/// scale bar. `verdicts` is [`score_map_with_picture`]'s picture of `img`.
+///
+/// # Errors
+/// If drawing fails or `verdicts` is not the size of `img`.
+pub fn error_picture(
+    img: &MapImage,
+    score: &MapScore,
+    verdicts: &[u8],
+) -> anyhow::Result<emslam_io::plot::Rgb> {
+    use emslam_io::plot::{Area, Canvas, Rgb};
+    anyhow::ensure!(
+        verdicts.len() == 3 * img.width * img.height,
+        "the verdicts are not a picture of the map"
+    );
+    const HEADER: usize = 118;
+    let width = img.width.max(980);
+    let mut canvas = Canvas::new(width, img.height + HEADER)?;
+    let mut faded = Vec::with_capacity(verdicts.len());
+    let (mut false_occupied, mut false_free) = (Vec::new(), Vec::new());
+    for (k, px) in verdicts.chunks(3).enumerate() {
+        let at = ((k % img.width) as i32, (HEADER + k / img.width) as i32);
+        let grey = if px == FALSE_OCCUPIED_RGB {
+            false_occupied.push(at);
+            255
+        } else if px == FALSE_FREE_RGB {
+            false_free.push(at);
+            255
+        } else {
+            px[0]
+        };
+        // Walls stay readable, everything else recedes behind the dots.
+        let v = 255 - ((255 - u32::from(grey)) * 2 / 5) as u8;
+        faded.extend([v, v, v]);
+    }
+    canvas.paste(
+        &Rgb {
+            width: img.width,
+            height: img.height,
+            pixels: faded,
+        },
+        Area {
+            x: 0,
+            y: HEADER,
+            width: img.width,
+            height: img.height,
+        },
+    );
+    canvas.dots(&false_occupied, 3, FALSE_OCCUPIED_RGB)?;
+    canvas.dots(&false_free, 3, FALSE_FREE_RGB)?;
+    let title = format!(
+        "Cells of the map that contradict the world: {:.3} % of {} observed cells",
+        100.0 * score.error_rate(),
+        score.observed
+    );
+    canvas.text(&title, (12, 8), 19.0, [0, 0, 0])?;
+    let lines = [
+        (
+            FALSE_OCCUPIED_RGB,
+            format!(
+                "false occupied ({}): the map draws a wall where the world is free",
+                score.false_occupied
+            ),
+        ),
+        (
+            FALSE_FREE_RGB,
+            format!(
+                "false free ({}): the map sees free space inside a wall or a pillar",
+                score.false_free
+            ),
+        ),
+    ];
+    for (k, (rgb, text)) in lines.iter().enumerate() {
+        let y = 40 + 22 * k as i32;
+        canvas.dots(&[(20, y + 8)], 5, *rgb)?;
+        canvas.text(text, (34, y), 15.0, [0, 0, 0])?;
+    }
+    canvas.text(
+        &format!(
+            "not scored: the {} observed cells within {:.2} m of a wall, where either label is right",
+            score.near_wall, score.tolerance_m
+        ),
+        (34, 84),
+        15.0,
+        [90, 90, 90],
+    )?;
+    // A scale bar of a round length about 120 pixels long.
+    let metres = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0]
+        .into_iter()
+        .find(|m| m / img.resolution >= 100.0)
+        .unwrap_or(200.0);
+    let px = (metres / img.resolution).round() as i32;
+    let (x0, y) = (width as i32 - px - 30, 52);
+    canvas.line(&[(x0, y), (x0 + px, y)], 3, [0, 0, 0])?;
+    for x in [x0, x0 + px] {
+        canvas.line(&[(x, y - 6), (x, y + 6)], 2, [0, 0, 0])?;
+    }
+    canvas.text(
+        &format!("{metres} m"),
+        (x0 + px / 2 - 14, y + 10),
+        15.0,
+        [0, 0, 0],
+    )?;
+    Ok(canvas.into_rgb())
+}
+
 /// Colour of a false occupied cell in [`score_map_with_picture`].
 pub const FALSE_OCCUPIED_RGB: [u8; 3] = [230, 20, 20];
 /// Colour of a false free cell in [`score_map_with_picture`].
@@ -472,6 +581,59 @@ pub fn rasterise_world(truth: &WorldTruth, resolution: f64) -> anyhow::Result<Ma
     })
 }
 
+/// The cells a perfect mapper observes in a world (free or occupied in its
+/// [`rasterise_world`] map), to measure how much of the world a map has seen.
+///
+/// A map's own count of observed cells is no measure of coverage: beams grazing a
+/// wall and range noise mark cells behind walls and inside solid matter, so a map
+/// that saw everything "observes" more than the world offers (102 % of `branches`).
+/// Coverage is instead the share of the observable cells that the map observed.
+#[derive(Clone, Debug)]
+pub struct ObservableCells {
+    /// Centres of the observable cells, world frame, metres.
+    centres: Vec<[f64; 2]>,
+    resolution: f64,
+}
+
+impl ObservableCells {
+    /// The observable cells of a perfect map.
+    pub fn of(perfect: &MapImage) -> ObservableCells {
+        let res = perfect.resolution;
+        let mut centres = Vec::new();
+        for (row, line) in perfect.pixels.chunks(perfect.width.max(1)).enumerate() {
+            let y = perfect.origin[1] + ((perfect.height - 1 - row) as f64 + 0.5) * res;
+            for (col, &v) in line.iter().enumerate() {
+                if v == FREE_PIXEL || v == OCCUPIED_PIXEL {
+                    centres.push([perfect.origin[0] + (col as f64 + 0.5) * res, y]);
+                }
+            }
+        }
+        ObservableCells {
+            centres,
+            resolution: res,
+        }
+    }
+
+    /// Their area, m².
+    pub fn area_m2(&self) -> f64 {
+        self.centres.len() as f64 * self.resolution * self.resolution
+    }
+
+    /// The fraction of them that `grid` has observed (any non-zero log-odds in
+    /// the cell holding the centre), in [0, 1]; 0 for a world with none.
+    pub fn fraction_observed(&self, grid: &emslam_core::OccupancyGrid) -> f64 {
+        if self.centres.is_empty() {
+            return 0.0;
+        }
+        let seen = self
+            .centres
+            .iter()
+            .filter(|&&c| grid.log_odds(grid.cell_from_world(c)) != 0)
+            .count();
+        seen as f64 / self.centres.len() as f64
+    }
+}
+
 /// Reads a map for scoring, saying which file failed.
 pub fn read_map(path: &std::path::Path) -> anyhow::Result<MapImage> {
     emslam_io::mapimage::read_map(path)
@@ -511,6 +673,46 @@ mod tests {
         assert_eq!(t.classify([0.05, 2.0], 0.05), TruthClass::NearWall);
         assert_eq!(t.classify([-0.5, 2.0], 0.05), TruthClass::Occupied);
         assert!(WorldTruth::new(&w, [0.0, 2.0], 0.2).is_err());
+    }
+
+    #[test]
+    fn coverage_counts_observable_cells_only() {
+        let w = square_room();
+        let t = WorldTruth::new(&w, [1.0, 1.0], 0.1).unwrap();
+        let res = 0.1;
+        let cells = ObservableCells::of(&rasterise_world(&t, res).unwrap());
+        // About the room's 16 m² (walls one cell thick, the pillar's inside unseen).
+        assert!(
+            (15.0..18.0).contains(&cells.area_m2()),
+            "{}",
+            cells.area_m2()
+        );
+        // A map that saw the room and, through its walls, a metre all around it:
+        // every observable cell, and far more cells than the world offers.
+        let mut grid = emslam_core::OccupancyGrid::new(res);
+        let mut marked = 0;
+        for i in -10..50 {
+            for j in -10..50 {
+                let c = emslam_core::grid::tiles::CellIndex { x: i, y: j };
+                grid.set_log_odds(c, 5);
+                marked += 1;
+            }
+        }
+        assert!(marked as f64 * res * res > 1.5 * cells.area_m2());
+        assert_eq!(cells.fraction_observed(&grid), 1.0);
+        // Half the room seen: about half.
+        let mut half = emslam_core::OccupancyGrid::new(res);
+        for i in -10..20 {
+            for j in -10..50 {
+                half.set_log_odds(emslam_core::grid::tiles::CellIndex { x: i, y: j }, -5);
+            }
+        }
+        let f = cells.fraction_observed(&half);
+        assert!((0.45..0.56).contains(&f), "{f}");
+        assert_eq!(
+            cells.fraction_observed(&emslam_core::OccupancyGrid::new(res)),
+            0.0
+        );
     }
 
     #[test]

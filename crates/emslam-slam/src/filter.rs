@@ -9,9 +9,9 @@
 //! the particle's own map from there (the improved proposal: the particle moves to
 //! the optimum), then spread it by the motion model's noise only in the directions
 //! the scan does not pin down ([`crate::gain::residual`]: along a corridor, not
-//! across it), and weight it by the scan's likelihood at that pose. Weights are normalised in log space; when N_eff/M falls below the
-//! threshold, systematic resampling clones particles (sharing map tiles and
-//! history). Finally every particle fuses the scan into its map, copying only the
+//! across it), and weight it by the scan's likelihood at that pose. Weights are
+//! normalised in log space; when N_eff/M falls below the threshold, systematic
+//! resampling clones particles (sharing map tiles and history). Finally every particle fuses the scan into its map, copying only the
 //! tiles it touches.
 //!
 //! Every random draw comes from a generator seeded by (seed, update, particle

@@ -169,23 +169,34 @@ mod tests {
     use super::*;
     use crate::filter::tests::box_scan;
 
-    #[test]
-    fn every_scan_gets_a_pose_and_updates_follow_travel() {
+    /// A session of 4 particles fed `n` identical box scans while odometry
+    /// reports `step` metres forward per scan (the scans say the robot stands still).
+    fn fed(laser_odometry: bool, step: f64, n: usize) -> MappingSession {
         let mut s = MappingSession::new(RbpfConfig {
             particles: 4,
             laser_odometry: crate::config::LaserOdometryConfig {
-                enabled: false,
+                enabled: laser_odometry,
                 ..Default::default()
             },
             ..RbpfConfig::default()
         })
         .unwrap();
         let scan = box_scan();
-        // Ten scans 0.1 m apart without moving the world: the scan says the robot
-        // stands still, odometry says it moves; the trajectory has ten poses.
-        for i in 0..10 {
-            s.process(Pose2::new(0.1 * i as f64, 0.0, 0.0), Pose2::IDENTITY, &scan);
+        for i in 0..n {
+            s.process(
+                Pose2::new(step * i as f64, 0.0, 0.0),
+                Pose2::IDENTITY,
+                &scan,
+            );
         }
+        s
+    }
+
+    #[test]
+    fn every_scan_gets_a_pose_and_updates_follow_travel() {
+        // Without laser odometry the filter moves by the wheels: updates follow
+        // their travel, and the trajectory has one pose per scan.
+        let s = fed(false, 0.1, 10);
         let t = s.corrected_trajectory();
         assert_eq!(t.len(), 10);
         assert_eq!(s.stats().scans, 10);
@@ -199,15 +210,7 @@ mod tests {
     fn laser_odometry_overrules_odometry_the_scans_contradict() {
         // The same log with the defaults: every scan shows the room from the same
         // place, so the robot stood still whatever the wheels said (a slip).
-        let mut s = MappingSession::new(RbpfConfig {
-            particles: 4,
-            ..RbpfConfig::default()
-        })
-        .unwrap();
-        let scan = box_scan();
-        for i in 0..10 {
-            s.process(Pose2::new(0.1 * i as f64, 0.0, 0.0), Pose2::IDENTITY, &scan);
-        }
+        let s = fed(true, 0.1, 10);
         assert_eq!(s.stats().updates, 1, "{:?}", s.stats());
         let h = s.health();
         assert_eq!((h.odometry_matched, h.odometry_failed), (9, 9), "{h:?}");
@@ -218,26 +221,10 @@ mod tests {
 
     #[test]
     fn scans_between_updates_share_the_next_update_s_correction() {
-        // Wheels report 1.1× the true motion along a corridor-free room: the
-        // particles' matches take the excess out at each update, and a scan
-        // between updates lies between its two neighbours' corrected poses.
-        let mut s = MappingSession::new(RbpfConfig {
-            particles: 4,
-            laser_odometry: crate::config::LaserOdometryConfig {
-                enabled: false,
-                ..Default::default()
-            },
-            ..RbpfConfig::default()
-        })
-        .unwrap();
-        let scan = box_scan();
-        for i in 0..7 {
-            s.process(
-                Pose2::new(0.11 * i as f64, 0.0, 0.0),
-                Pose2::IDENTITY,
-                &scan,
-            );
-        }
+        // Each update's match pulls the particles back towards where the scans
+        // say the robot is; a scan between two updates lies between their
+        // corrected poses.
+        let s = fed(false, 0.11, 7);
         let t = s.corrected_trajectory();
         let updates: Vec<usize> = s
             .scans
@@ -248,11 +235,10 @@ mod tests {
             .collect();
         assert!(updates.len() >= 2, "{updates:?}");
         let (a, b) = (updates[0], updates[1]);
-        for i in a + 1..b {
-            assert!(
-                t[i].x >= t[a].x.min(t[b].x) - 1e-9 && t[i].x <= t[a].x.max(t[b].x) + 1e-9,
-                "{t:?}"
-            );
+        assert!(b > a + 1, "{updates:?}");
+        for p in &t[a + 1..b] {
+            let (lo, hi) = (t[a].x.min(t[b].x), t[a].x.max(t[b].x));
+            assert!(p.x >= lo - 1e-9 && p.x <= hi + 1e-9, "{t:?}");
         }
     }
 }

@@ -39,6 +39,9 @@ pub fn mul_vec(a: &Mat3, v: &[f64; 3]) -> [f64; 3] {
 
 /// Solves `a · z = b` for a symmetric positive-definite `a` (Cholesky); `None` when
 /// `a` is not positive definite.
+// Indices, not iterators: the Cholesky recurrences read rows and columns of two
+// matrices at once.
+#[allow(clippy::needless_range_loop)]
 pub fn solve_spd(a: &Mat3, b: &[f64; 3]) -> Option<[f64; 3]> {
     let mut l = ZERO;
     for i in 0..3 {
@@ -48,7 +51,7 @@ pub fn solve_spd(a: &Mat3, b: &[f64; 3]) -> Option<[f64; 3]> {
                 s -= l[i][k] * l[j][k];
             }
             if i == j {
-                if !(s > 0.0) {
+                if s.is_nan() || s <= 0.0 {
                     return None;
                 }
                 l[i][i] = s.sqrt();

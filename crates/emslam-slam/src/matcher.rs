@@ -99,13 +99,11 @@ fn surface_normals(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
             let p = &points[j];
             let before = (1..=2)
                 .filter_map(|k| j.checked_sub(k))
-                .filter(|&i| near(&points[i], p))
-                .last()
+                .rfind(|&i| near(&points[i], p))
                 .unwrap_or(j);
             let after = (1..=2)
                 .map(|k| j + k)
-                .filter(|&i| i < points.len() && near(&points[i], p))
-                .last()
+                .rfind(|&i| i < points.len() && near(&points[i], p))
                 .unwrap_or(j);
             let (a, b) = (&points[before], &points[after]);
             let (dx, dy) = (b[0] - a[0], b[1] - a[1]);

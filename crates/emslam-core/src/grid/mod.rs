@@ -157,27 +157,28 @@ impl OccupancyGrid {
     /// Fuses `delta` quanta of log-odds into a cell, clamped to `±clamp` quanta.
     /// This is eq. (3) of the paper in log-odds form (prior 0.5).
     #[inline]
+    ///
+    /// A cell already at the clamp that the update would push further is not
+    /// written at all: its tile stays shared with the grids it was copied from.
     pub fn update_cell(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
-        let (t, o) = cell.split();
+        let (t, _) = cell.split();
         self.tiles.reserve(t, t);
-        let cells = self.tiles.get_mut(t).cells_mut();
-        cells[o] = add_clamped(cells[o], delta, clamp);
+        self.tiles.write(cell, |v| add_clamped(v, delta, clamp));
     }
 
     /// Like [`OccupancyGrid::update_cell`] for a cell already covered by
     /// [`OccupancyGrid::reserve`]: the hot path of scan insertion.
     #[inline]
     pub(crate) fn update_reserved(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
-        let (t, o) = cell.split();
-        let cells = self.tiles.get_mut(t).cells_mut();
-        cells[o] = add_clamped(cells[o], delta, clamp);
+        self.tiles.write(cell, |v| add_clamped(v, delta, clamp));
     }
 
-    /// Sets a cell's log-odds directly (for loading maps and building tests).
+    /// Sets a cell's log-odds directly (for loading maps and building tests). Like
+    /// every write, it allocates the cell's tile if needed, even to store 0.
     pub fn set_log_odds(&mut self, cell: CellIndex, value: LogOdds) {
-        let (t, o) = cell.split();
+        let (t, _) = cell.split();
         self.tiles.reserve(t, t);
-        self.tiles.get_mut(t).cells_mut()[o] = value;
+        self.tiles.write(cell, |_| value);
     }
 
     /// Every allocated tile with its lattice index.

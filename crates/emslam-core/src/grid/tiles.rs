@@ -11,8 +11,20 @@
 //! most tiles, and a tile's figures do not depend on who holds it or with what weight,
 //! so the expected-map measures read a tile that every particle shares in `O(1)`
 //! instead of visiting its 4096 cells at every filter step. The cells are private so
-//! that every write goes through [`Tile::cells_mut`], which forgets the figures.
+//! that every write goes through [`Tile::set`] or [`Tile::cells_mut`], which forget
+//! the figures.
+//!
+//! For the same reason a tile carries one *block id* per 8 × 8 block of cells
+//! ([`BLOCKS`] of them): a number an incremental reader
+//! ([`crate::expected::ExpectedMapCache`]) stores to say "I have seen this block's
+//! cells, and filed them under this id". Every write of a cell marks its block's id
+//! [`DIRTY`] (the id is kept, as a hint of what the block was written from), and a
+//! copy made on write keeps the ids of the blocks it copied, which hold the same
+//! cells. So a reader that finds one of its own ids, clean, in a block knows the cells
+//! without reading them, whoever holds the tile now: that is what lets the expected
+//! map follow the few blocks a filter step really changes.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock};
 
 use super::cells::LogOdds;
@@ -70,6 +82,39 @@ impl TileIndex {
     }
 }
 
+/// log2 of the side of a block of cells ([`Tile::block_id`]).
+pub const BLOCK_SHIFT: u32 = 3;
+/// Side of a block, cells.
+pub const BLOCK_SIDE: usize = 1 << BLOCK_SHIFT;
+/// Cells in one block.
+pub const BLOCK_CELLS: usize = BLOCK_SIDE * BLOCK_SIDE;
+/// Blocks per tile side.
+pub const BLOCKS_PER_SIDE: usize = TILE_SIDE as usize / BLOCK_SIDE;
+/// Blocks in one tile (64: one bit each in a `u64`).
+pub const BLOCKS: usize = BLOCKS_PER_SIDE * BLOCKS_PER_SIDE;
+
+/// The bit of a block id that says the block was written since the id was stored
+/// ([`Tile::block_id`]); the other bits still name what it held before.
+pub const DIRTY: u64 = 1 << 63;
+
+/// The block (row-major, [`BLOCKS_PER_SIDE`] a row) holding the cell at `offset`.
+#[inline]
+pub fn block_of(offset: usize) -> usize {
+    let (row, column) = (offset >> TILE_SHIFT, offset & TILE_MASK as usize);
+    ((row >> BLOCK_SHIFT) * BLOCKS_PER_SIDE) | (column >> BLOCK_SHIFT)
+}
+
+/// The cell offsets (row-major in the tile) of block `block`'s cells, row by row.
+#[inline]
+pub fn block_offsets(block: usize) -> impl Iterator<Item = usize> {
+    let first = (block / BLOCKS_PER_SIDE) * BLOCK_SIDE * TILE_SIDE as usize
+        + (block % BLOCKS_PER_SIDE) * BLOCK_SIDE;
+    (0..BLOCK_SIDE).flat_map(move |r| {
+        let start = first + r * TILE_SIDE as usize;
+        start..start + BLOCK_SIDE
+    })
+}
+
 /// The information figures of one tile's cells on their own, as
 /// [`crate::information`] defines them (the same numbers, bit for bit, as
 /// [`crate::information::grid_information`] sums for this tile).
@@ -84,14 +129,35 @@ pub struct TileSummary {
 }
 
 /// A square block of `TILE_SIDE × TILE_SIDE` cells, row-major, with its
-/// [`TileSummary`] once computed.
-#[derive(Clone)]
+/// [`TileSummary`] once computed and its block ids.
 pub struct Tile {
     cells: [LogOdds; TILE_CELLS],
-    /// Valid for the current `cells`: emptied by every write ([`Tile::cells_mut`]).
-    /// A clone made by `Arc::make_mut` copies it, which is right until the clone's
-    /// first write, and that write empties it.
+    /// Valid for the current `cells`: emptied by every write ([`Tile::set`],
+    /// [`Tile::cells_mut`]). A clone made by `Arc::make_mut` copies it, which is
+    /// right until the clone's first write, and that write empties it.
     summary: OnceLock<TileSummary>,
+    /// Per block, 0 or the id a reader filed the block's cells under, with [`DIRTY`]
+    /// set by every write of a cell of the block since. Atomic so that a reader
+    /// holding the tile shared (`&Tile`) can store ids; writers hold `&mut Tile` and
+    /// pay nothing.
+    block_ids: [AtomicU64; BLOCKS],
+    /// The same for the tile as a whole: 0 or an id a reader stored, [`DIRTY`]
+    /// once any cell was written since.
+    mark: AtomicU64,
+}
+
+impl Clone for Tile {
+    /// A copy holds the same cells, so it keeps the summary and the block ids.
+    fn clone(&self) -> Self {
+        Tile {
+            cells: self.cells,
+            summary: self.summary.clone(),
+            block_ids: std::array::from_fn(|b| {
+                AtomicU64::new(self.block_ids[b].load(Ordering::Relaxed))
+            }),
+            mark: AtomicU64::new(self.mark.load(Ordering::Relaxed)),
+        }
+    }
 }
 
 impl Tile {
@@ -105,6 +171,8 @@ impl Tile {
         Tile {
             cells,
             summary: OnceLock::new(),
+            block_ids: std::array::from_fn(|_| AtomicU64::new(0)),
+            mark: AtomicU64::new(0),
         }
     }
 
@@ -114,12 +182,43 @@ impl Tile {
         &self.cells
     }
 
-    /// The cells for writing. Forgets the tile's [`TileSummary`], which is why this is
-    /// the only way to write them.
+    /// Writes one cell (`offset` row-major), forgetting the tile's [`TileSummary`] and
+    /// marking the cell's block [`DIRTY`].
+    #[inline]
+    pub fn set(&mut self, offset: usize, value: LogOdds) {
+        self.summary.take();
+        *self.block_ids[block_of(offset)].get_mut() |= DIRTY;
+        *self.mark.get_mut() |= DIRTY;
+        self.cells[offset] = value;
+    }
+
+    /// The cells for writing. Forgets the tile's [`TileSummary`] and marks every
+    /// block [`DIRTY`], since any cell may change; [`Tile::set`] marks only the
+    /// block of the cell it writes.
     #[inline]
     pub fn cells_mut(&mut self) -> &mut [LogOdds; TILE_CELLS] {
         self.summary.take();
+        for id in &mut self.block_ids {
+            *id.get_mut() |= DIRTY;
+        }
+        *self.mark.get_mut() |= DIRTY;
         &mut self.cells
+    }
+
+    /// The id a reader filed block `block`'s cells under (0 if none), with [`DIRTY`]
+    /// set if a cell of the block was written since (see the module docs).
+    #[inline]
+    pub fn block_id(&self, block: usize) -> u64 {
+        self.block_ids[block].load(Ordering::Relaxed)
+    }
+
+    /// Files block `block`'s current cells under `id`, which must not have the
+    /// [`DIRTY`] bit (see the module docs). Only a reader that has just read those
+    /// cells, or knows them by an id of its own, may call this; ids must never be
+    /// reused for other cells.
+    #[inline]
+    pub fn set_block_id(&self, block: usize, id: u64) {
+        self.block_ids[block].store(id, Ordering::Relaxed);
     }
 
     /// The tile's information figures, computed on the first call after a write
@@ -129,6 +228,21 @@ impl Tile {
     pub fn summary(&self) -> &TileSummary {
         self.summary
             .get_or_init(|| crate::information::summarize_cells(&self.cells))
+    }
+
+    /// The id a reader stored for the whole tile ([`Tile::set_mark`]), with [`DIRTY`]
+    /// set if any cell was written since; 0 if none.
+    #[inline]
+    pub fn mark(&self) -> u64 {
+        self.mark.load(Ordering::Relaxed)
+    }
+
+    /// Stores `id` (without the [`DIRTY`] bit) for the whole tile: a reader's way of
+    /// asking, at its next look, "was any cell written since?" (the mark then has
+    /// [`DIRTY`]). The same rules as [`Tile::set_block_id`].
+    #[inline]
+    pub fn set_mark(&self, id: u64) {
+        self.mark.store(id, Ordering::Relaxed);
     }
 
     /// Whether the [`TileSummary`] is currently remembered (for tests of the
@@ -260,6 +374,26 @@ impl TileStore {
         Arc::make_mut(self.slots[s].get_or_insert_with(|| Arc::new(Tile::unknown())))
     }
 
+    /// Writes one cell unless it already holds `value`, so that rewriting a cell
+    /// with what it holds (a free cell at the clamp seen free again: most cells of a
+    /// scan) neither copies a shared tile nor forgets what readers know of it. A cell
+    /// of a tile that was never allocated is always written, which allocates it.
+    /// The slot rectangle must cover the cell's tile ([`TileStore::reserve`]).
+    #[inline]
+    pub fn write(&mut self, c: CellIndex, value: impl FnOnce(LogOdds) -> LogOdds) {
+        let (t, o) = c.split();
+        if let Some(tile) = self.get(t) {
+            let old = tile.cells()[o];
+            let new = value(old);
+            if new != old {
+                self.get_mut(t).set(o, new);
+            }
+        } else {
+            let new = value(0);
+            self.get_mut(t).set(o, new);
+        }
+    }
+
     /// Every allocated tile with its index, in row-major slot order.
     pub fn iter(&self) -> impl Iterator<Item = (TileIndex, &Arc<Tile>)> + '_ {
         self.slots.iter().enumerate().filter_map(move |(s, t)| {
@@ -300,10 +434,10 @@ mod tests {
         let mut s = TileStore::default();
         let a = TileIndex { x: 0, y: 0 };
         s.reserve(a, a);
-        s.get_mut(a).cells_mut()[5] = 7;
+        s.get_mut(a).set(5, 7);
         let far = TileIndex { x: -10, y: 12 };
         s.reserve(far, far);
-        s.get_mut(far).cells_mut()[0] = -3;
+        s.get_mut(far).set(0, -3);
         assert_eq!(s.get(a).map(|t| t.cells()[5]), Some(7));
         assert_eq!(s.get(far).map(|t| t.cells()[0]), Some(-3));
         assert_eq!(s.allocated(), 2);
@@ -317,10 +451,10 @@ mod tests {
         let t0 = TileIndex { x: 0, y: 0 };
         let t1 = TileIndex { x: 1, y: 0 };
         a.reserve(t0, t1);
-        a.get_mut(t0).cells_mut()[0] = 1;
-        a.get_mut(t1).cells_mut()[0] = 1;
+        a.get_mut(t0).set(0, 1);
+        a.get_mut(t1).set(0, 1);
         let mut b = a.clone();
-        b.get_mut(t1).cells_mut()[0] = 9;
+        b.get_mut(t1).set(0, 9);
         assert!(Arc::ptr_eq(a.get(t0).unwrap(), b.get(t0).unwrap()));
         assert!(!Arc::ptr_eq(a.get(t1).unwrap(), b.get(t1).unwrap()));
         assert_eq!(a.get(t1).unwrap().cells()[0], 1);

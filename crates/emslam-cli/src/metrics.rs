@@ -22,7 +22,9 @@ use emslam_io::carmen::LaserReading;
 use emslam_io::mapimage;
 use emslam_io::plot::{self, Panel, StepPlot};
 use emslam_slam::detect::{ClosureFlags, DetectorsConfig, LoopClosureDetectors};
-use emslam_slam::uncertainty::{StepMeasures, UncertaintyConfig, measure, measure_with_map};
+use emslam_slam::uncertainty::{
+    Measurer, StepMeasures, UncertaintyConfig, measure, measure_with_map,
+};
 use emslam_slam::{Rbpf, StepReport};
 
 /// Margin of unknown cells around the expected-map images, as around `map.png`.
@@ -49,6 +51,8 @@ pub struct MetricsRecorder {
     every: usize,
     snapshots: usize,
     config: UncertaintyConfig,
+    /// Keeps what it learnt of the particles' tiles from one update to the next.
+    measurer: Measurer,
     detectors: LoopClosureDetectors,
     rows: Vec<Row>,
     resampling_updates: Vec<usize>,
@@ -69,6 +73,8 @@ impl MetricsRecorder {
             every,
             snapshots,
             config: UncertaintyConfig::default(),
+            measurer: Measurer::new(UncertaintyConfig::default())
+                .expect("the default uncertainty configuration is valid"),
             detectors: LoopClosureDetectors::new(&DetectorsConfig::default())
                 .expect("the default detectors are valid"),
             rows: Vec::new(),
@@ -119,7 +125,9 @@ impl MetricsRecorder {
                 .with_context(|| format!("cannot measure the particles at update {update}"))?;
             (m, Some(em))
         } else {
-            let m = measure(filter, &self.config)
+            let m = self
+                .measurer
+                .measure(filter)
                 .with_context(|| format!("cannot measure the particles at update {update}"))?;
             (m, None)
         };

@@ -148,3 +148,71 @@ fn closures_are_detected_at_the_revisits(out: &std::path::Path, relations: &std:
         .count();
     assert_eq!(flagged, times("particle_area").len());
 }
+
+/// The per-update measures `emslam map` uses (the incremental expected map of
+/// [`emslam_slam::uncertainty::Measurer`]) equal the dense textbook loop on a real
+/// log: every update of the first part of intel is measured, and every 25th is
+/// checked against [`emslam_core::expected::expected_map_dense`] and the stateless
+/// [`emslam_slam::uncertainty::measure`], to 1e-9 relative (it is near 1e-14).
+#[test]
+fn per_update_measures_equal_the_dense_expected_map_on_intel() {
+    use emslam_core::OccupancyGrid;
+    use emslam_core::expected::expected_map_dense;
+    use emslam_core::information::EntropyRegion;
+    use emslam_io::carmen::{ReadOptions, read_log};
+    use emslam_slam::uncertainty::{Measurer, UncertaintyConfig, measure};
+    use emslam_slam::{MappingSession, RbpfConfig};
+
+    let Some(log) = data_file("intel/intel.clf.bz2") else {
+        return;
+    };
+    let options = ReadOptions {
+        keep_file_order: true,
+        ..ReadOptions::default()
+    };
+    let log = read_log(&log, &options).unwrap();
+    let mut session = MappingSession::new(RbpfConfig::default()).unwrap();
+    let mut measurer = Measurer::new(UncertaintyConfig::default()).unwrap();
+    let (mut updates, mut checked, mut worst) = (0usize, 0, 0.0f64);
+    let relative = |a: f64, b: f64| ((a - b) / b).abs();
+    for laser in &log.lasers {
+        let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
+        if report.update.is_none() {
+            continue;
+        }
+        updates += 1;
+        let m = measurer.measure(session.filter()).unwrap();
+        if !updates.is_multiple_of(25) {
+            continue;
+        }
+        let particles = session.filter().particles();
+        let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
+        let raw: Vec<f64> = particles.iter().map(|p| p.log_weight.exp()).collect();
+        let dense = expected_map_dense(&grids, &raw)
+            .unwrap()
+            .information(EntropyRegion::AllocatedTiles);
+        assert_eq!(
+            m.em_observed_cells, dense.observed_cells,
+            "update {updates}"
+        );
+        let stateless = measure(session.filter(), &UncertaintyConfig::default()).unwrap();
+        for (a, b) in [
+            (m.emi_bits, dense.information_bits),
+            (m.emmi, dense.mean_information),
+            (m.emi_bits, stateless.emi_bits),
+            (m.joint_map_term_nats, stateless.joint_map_term_nats),
+            (m.joint_entropy_nats, stateless.joint_entropy_nats),
+        ] {
+            worst = worst.max(relative(a, b));
+        }
+        assert_eq!(m.n_eff, stateless.n_eff);
+        assert_eq!(m.path_entropy_nats, stateless.path_entropy_nats);
+        checked += 1;
+        if updates >= 500 {
+            break;
+        }
+    }
+    println!("{checked} updates checked, largest relative difference {worst:e}");
+    assert!(checked >= 20);
+    assert!(worst <= 1e-9, "{worst:e}");
+}

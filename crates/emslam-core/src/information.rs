@@ -169,6 +169,32 @@ pub fn grid_information(grid: &OccupancyGrid, region: EntropyRegion) -> GridInfo
     information_over(&tiles, grid.resolution(), region)
 }
 
+/// Measures cells given as occupancy probabilities, one per cell (e.g. a map file's
+/// pixels as its reader defines them): `H` over all of them, `I`, `MI` and `N_obs`
+/// over those whose probability is not exactly 0.5 (eq. 10's observed cells). No
+/// value is clamped: a certain cell (0 or 1) carries exactly 1 bit.
+///
+/// # Example
+/// ```
+/// use emslam_core::information::probability_information;
+/// let info = probability_information(&[0.0, 1.0, 0.5, 0.5], 0.1);
+/// assert_eq!((info.information_bits, info.mean_information), (2.0, 1.0));
+/// assert_eq!((info.entropy_bits, info.observed_cells, info.region_cells), (2.0, 2, 4));
+/// ```
+pub fn probability_information(probabilities: &[f64], resolution: f64) -> GridInformation {
+    let mut sums = CellSums::default();
+    for &p in probabilities {
+        let h = binary_entropy_bits(p);
+        sums.entropy_bits += h;
+        sums.cells += 1;
+        if p != 0.5 {
+            sums.information_bits += 1.0 - h;
+            sums.observed_cells += 1;
+        }
+    }
+    sums.into_information(resolution)
+}
+
 /// Entropy of the cells of one grid tile that lie in `region`, bits, and how many
 /// cells that is: `(Σ H, cells)`. With [`EntropyRegion::AllocatedTiles`] the whole
 /// tile counts.

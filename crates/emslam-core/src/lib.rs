@@ -8,6 +8,7 @@
 //! writers, the command line) builds on these types.
 #![warn(missing_docs)]
 
+pub mod entropy;
 pub mod evaluation;
 pub mod expected;
 pub mod gaussian;

@@ -1,6 +1,7 @@
 //! Integration tests of emslam-core, mirroring `src/`.
 #![allow(missing_docs)]
 
+mod expected_cache;
 mod grid_sharing;
 mod information;
 mod tile_cache;

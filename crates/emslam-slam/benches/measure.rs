@@ -1,25 +1,35 @@
-//! Benchmark of [`emslam_slam::uncertainty::measure`] on a real log: the filter maps
-//! the log (default configuration, as `emslam map` does) and every uncertainty
-//! measure is computed after every filter update, as `emslam map --metrics-every 1`
-//! does. Prints the CPU time of the measures against the CPU time of the mapping.
+//! What every uncertainty measure at every filter update costs next to the mapping,
+//! on real logs: the filter maps each log (default configuration, as `emslam map`
+//! does) and after every update a [`Measurer`] computes every measure (EMI, EMMI,
+//! joint and path entropies, N_eff, particle area), as `emslam map --metrics-every 1`
+//! does.
+//!
+//! Per log it prints the CPU time of the mapping, of the measures and their ratio,
+//! the cost per update, and how it evolves as the map grows (the run cut in fifths:
+//! map area, distinct tiles, indices where the particles disagree, cost per update).
+//! `--stateless` also times the stateless [`measure`] on the same particle sets (the
+//! previous implementation, kept for the comparison); `--check K` compares the EMI and
+//! EMMI with the dense textbook loop every K updates and prints the largest relative
+//! difference. Neither enters the mapping or measure times.
 //!
 //! CPU time (summed over the process's threads, from `/proc/self/task/*/schedstat`)
 //! rather than wall time, because the machines this runs on are shared: a process
 //! that waits for a core does not accumulate CPU time, so the ratio stays meaningful
 //! when other work runs beside it.
 //!
-//! `cargo bench -p emslam-slam --bench measure -- [LOG] [--updates N]`; LOG defaults
-//! to intel from the shared data folder (`$EMSLAM_DATA`, else `../shared/data` from
-//! the repository root). Without the data it prints why and exits.
+//! `cargo bench -p emslam-slam --bench measure -- [LOG ...] [--updates N] [--stateless]
+//! [--check K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
+//! else `../shared/data` from the repository root). Without the data it prints why and
+//! exits.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use emslam_core::OccupancyGrid;
-use emslam_core::expected::expected_map_summary;
-use emslam_core::grid::tiles::TILE_CELLS;
+use emslam_core::expected::expected_map_dense;
+use emslam_core::information::EntropyRegion;
 use emslam_io::carmen::{ReadOptions, read_log};
-use emslam_slam::uncertainty::{UncertaintyConfig, measure};
+use emslam_slam::uncertainty::{Measurer, UncertaintyConfig, measure};
 use emslam_slam::{MappingSession, RbpfConfig};
 
 /// CPU time of every thread of this process so far, nanoseconds.
@@ -34,132 +44,196 @@ fn process_cpu_ns() -> u64 {
         .sum()
 }
 
-fn median(v: &mut [f64]) -> f64 {
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
-fn default_log() -> PathBuf {
-    let data = std::env::var_os("EMSLAM_DATA").map_or_else(
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn data_dir() -> PathBuf {
+    std::env::var_os("EMSLAM_DATA").map_or_else(
         || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
         PathBuf::from,
+    )
+}
+
+/// One measured update.
+struct Sample {
+    measure_ms: f64,
+    stateless_ms: f64,
+    observed_m2: f64,
+    distinct_tiles: f64,
+    tile_indices: f64,
+}
+
+struct Options {
+    max_updates: usize,
+    stateless: bool,
+    check_every: usize,
+}
+
+fn run(log_path: &Path, options: &Options) {
+    let read = ReadOptions {
+        keep_file_order: true,
+        ..ReadOptions::default()
+    };
+    let log = read_log(log_path, &read).expect("a readable CARMEN log");
+    let config = UncertaintyConfig::default();
+    let mut session = MappingSession::new(RbpfConfig::default()).expect("default configuration");
+    let mut measurer = Measurer::new(config).expect("default configuration");
+
+    let wall = Instant::now();
+    let (mut mapping_ns, mut measure_ns) = (0u64, 0u64);
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut worst_relative = (0.0f64, 0.0f64);
+    let mut checks = 0;
+    for laser in &log.lasers {
+        let c = process_cpu_ns();
+        let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
+        mapping_ns += process_cpu_ns() - c;
+        if report.update.is_none() {
+            continue;
+        }
+        let c = process_cpu_ns();
+        let m = measurer
+            .measure(session.filter())
+            .expect("measurable particles");
+        let dt = process_cpu_ns() - c;
+        measure_ns += dt;
+        let stateless_ms = if options.stateless {
+            let c = process_cpu_ns();
+            let s = measure(session.filter(), &config).expect("measurable particles");
+            let dt = process_cpu_ns() - c;
+            assert_eq!(s.em_observed_cells, m.em_observed_cells);
+            dt as f64 * 1e-6
+        } else {
+            f64::NAN
+        };
+        samples.push(Sample {
+            measure_ms: dt as f64 * 1e-6,
+            stateless_ms,
+            observed_m2: m.em_area_m2,
+            distinct_tiles: m.em_distinct_tiles as f64,
+            tile_indices: m.joint_map_region_cells as f64 / 4096.0,
+        });
+        if options.check_every > 0 && samples.len().is_multiple_of(options.check_every) {
+            let particles = session.filter().particles();
+            let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
+            let raw: Vec<f64> = particles.iter().map(|p| p.log_weight.exp()).collect();
+            let dense = expected_map_dense(&grids, &raw)
+                .expect("measurable particles")
+                .information(EntropyRegion::AllocatedTiles);
+            let rel = |a: f64, b: f64| ((a - b) / b).abs();
+            worst_relative.0 = worst_relative
+                .0
+                .max(rel(m.emi_bits, dense.information_bits));
+            worst_relative.1 = worst_relative.1.max(rel(m.emmi, dense.mean_information));
+            checks += 1;
+        }
+        if samples.len() >= options.max_updates {
+            break;
+        }
+    }
+    let (mapping_s, measures_s) = (mapping_ns as f64 * 1e-9, measure_ns as f64 * 1e-9);
+    let updates = samples.len();
+    let name = log_path.file_name().map_or_else(
+        || log_path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
     );
-    data.join("intel/intel.clf.bz2")
+    println!(
+        "{name}: {updates} updates, {} particles, {} threads, {:.1} s wall",
+        session.filter().particles().len(),
+        rayon::current_num_threads(),
+        wall.elapsed().as_secs_f64()
+    );
+    let per_update: Vec<f64> = samples.iter().map(|s| s.measure_ms).collect();
+    println!(
+        "  CPU: mapping {mapping_s:.2} s, measures {measures_s:.2} s = {:.1} % of mapping; \
+         per update {:.3} ms median, {:.3} ms mean (mapping {:.3} ms mean)",
+        100.0 * measures_s / mapping_s,
+        median(&per_update),
+        mean(&per_update),
+        mapping_s * 1e3 / updates.max(1) as f64,
+    );
+    if options.stateless {
+        let s: Vec<f64> = samples.iter().map(|s| s.stateless_ms).collect();
+        println!(
+            "  stateless measure on the same particle sets: {:.3} ms median, {:.3} ms mean \
+             per update = {:.1} % of mapping",
+            median(&s),
+            mean(&s),
+            100.0 * s.iter().sum::<f64>() * 1e-3 / mapping_s
+        );
+    }
+    if checks > 0 {
+        println!(
+            "  against the dense loop at {checks} updates: largest relative difference \
+             EMI {:.1e}, EMMI {:.1e}",
+            worst_relative.0, worst_relative.1
+        );
+    }
+    println!(
+        "  measurer state at the end: {:.1} MB",
+        measurer.state_bytes() as f64 / 1e6
+    );
+    println!(
+        "  {:>6} {:>12} {:>10} {:>10} {:>14}",
+        "fifth", "observed m²", "indices", "distinct", "measure ms/upd"
+    );
+    let fifth = updates.div_ceil(5).max(1);
+    for (i, part) in samples.chunks(fifth).enumerate() {
+        let f = |g: fn(&Sample) -> f64| mean(&part.iter().map(g).collect::<Vec<_>>());
+        println!(
+            "  {:>6} {:>12.0} {:>10.0} {:>10.0} {:>14.3}",
+            i + 1,
+            f(|s| s.observed_m2),
+            f(|s| s.tile_indices),
+            f(|s| s.distinct_tiles),
+            f(|s| s.measure_ms)
+        );
+    }
 }
 
 fn main() {
-    let mut log_path = None;
-    let mut max_updates = usize::MAX;
+    let mut logs = Vec::new();
+    let mut options = Options {
+        max_updates: usize::MAX,
+        stateless: false,
+        check_every: 0,
+    };
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--updates" => {
-                max_updates = args
+                options.max_updates = args
                     .next()
                     .and_then(|n| n.parse().ok())
                     .expect("--updates takes a number")
             }
+            "--check" => {
+                options.check_every = args
+                    .next()
+                    .and_then(|n| n.parse().ok())
+                    .expect("--check takes a number")
+            }
+            "--stateless" => options.stateless = true,
             // cargo bench passes --bench to every bench binary.
             "--bench" => {}
-            other => log_path = Some(PathBuf::from(other)),
+            other => logs.push(PathBuf::from(other)),
         }
     }
-    let log_path = log_path.unwrap_or_else(default_log);
-    if !log_path.exists() {
-        println!("skipped: no log at {}", log_path.display());
-        return;
+    if logs.is_empty() {
+        logs.push(data_dir().join("intel/intel.clf.bz2"));
     }
-    let options = ReadOptions {
-        keep_file_order: true,
-        ..ReadOptions::default()
-    };
-    let log = read_log(&log_path, &options).expect("a readable CARMEN log");
-    let config = UncertaintyConfig::default();
-    let mut session = MappingSession::new(RbpfConfig::default()).expect("default configuration");
-
-    let (cpu0, wall0) = (process_cpu_ns(), Instant::now());
-    let mut measure_cpu = Vec::new();
-    let mut measure_wall = Vec::new();
-    let mut distinct_tiles = Vec::new();
-    let mut last = None;
-    let mut sharing = Vec::new();
-    for laser in &log.lasers {
-        let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
-        if report.update.is_none() {
-            continue;
+    for log in &logs {
+        if log.exists() {
+            run(log, &options);
+        } else {
+            println!("skipped: no log at {}", log.display());
         }
-        let (c, w) = (process_cpu_ns(), Instant::now());
-        let m = measure(session.filter(), &config).expect("measurable particles");
-        measure_wall.push(w.elapsed().as_secs_f64() * 1e3);
-        measure_cpu.push((process_cpu_ns() - c) as f64 * 1e-6);
-        distinct_tiles.push(m.em_distinct_tiles as f64);
-        if measure_cpu.len() % 100 == 0 {
-            // Outside the timed part: how much of the map the particles share.
-            let particles = session.filter().particles();
-            let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
-            let raw: Vec<f64> = particles.iter().map(|p| p.log_weight.exp()).collect();
-            let s = expected_map_summary(&grids, &raw).expect("measurable particles");
-            // Indices where every particle's tile holds the same cells, whether
-            // or not it is the same tile.
-            let mut same_cells = 0;
-            if let Some(first) = grids.first() {
-                for (t, tile) in first.tiles() {
-                    if grids
-                        .iter()
-                        .all(|g| g.tile(t).is_some_and(|o| o.cells() == tile.cells()))
-                    {
-                        same_cells += 1;
-                    }
-                }
-            }
-            sharing.push((
-                m.joint_map_region_cells / TILE_CELLS as u64,
-                s.stats.distinct_tiles_visited,
-                s.stats.summarized_tiles,
-                same_cells,
-            ));
-        }
-        last = Some(m);
-        if measure_cpu.len() >= max_updates {
-            break;
-        }
-    }
-    let total_cpu_s = (process_cpu_ns() - cpu0) as f64 * 1e-9;
-    let wall_s = wall0.elapsed().as_secs_f64();
-    let measures_cpu_s: f64 = measure_cpu.iter().sum::<f64>() * 1e-3;
-    let mapping_cpu_s = total_cpu_s - measures_cpu_s;
-    let updates = measure_cpu.len();
-    println!(
-        "{}: {updates} updates, {} particles, {} threads, {wall_s:.1} s wall",
-        log_path.display(),
-        session.filter().particles().len(),
-        rayon::current_num_threads()
-    );
-    println!(
-        "CPU: mapping {mapping_cpu_s:.2} s, measures {measures_cpu_s:.2} s \
-         ({:.1} % of mapping)",
-        100.0 * measures_cpu_s / mapping_cpu_s
-    );
-    println!(
-        "per update: measures {:.3} ms CPU (median; mean {:.3}), {:.3} ms wall (median); \
-         {:.0} distinct tiles (median)",
-        median(&mut measure_cpu.clone()),
-        measures_cpu_s * 1e3 / updates.max(1) as f64,
-        median(&mut measure_wall),
-        median(&mut distinct_tiles)
-    );
-    for (i, (indices, distinct, summarized, same)) in sharing.iter().enumerate() {
-        println!(
-            "update {}: {indices} tile indices, {distinct} distinct tiles, \
-             {summarized} indices held through one tile by every particle, \
-             {same} where every particle's tile holds the same cells",
-            100 * (i + 1)
-        );
-    }
-    if let Some(m) = last {
-        println!(
-            "last: EMI {:e} bits, EMMI {:e}, N_obs {}, joint {:e} nats, path {:e} nats",
-            m.emi_bits, m.emmi, m.em_observed_cells, m.joint_entropy_nats, m.path_entropy_nats
-        );
     }
 }

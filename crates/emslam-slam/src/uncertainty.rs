@@ -44,12 +44,15 @@
 //! `Σᵢ wᵢ H(mᵢ) = |R| − Σᵢ wᵢ I(mᵢ)`, so the joint entropy's map term costs nothing
 //! more. (With a fixed rectangle, the entropy of each distinct tile inside it is
 //! computed once and weighted by the summed weights of the particles holding it.)
-//! The EM is not stored unless asked for ([`measure_with_map`]). The path entropy
-//! walks the trajectory tree one update at a time from the particles' newest nodes,
-//! merging particles as their histories meet (nodes are shared), and stops walking
-//! once one node is left: every older update then has a single pose, whose floored
-//! entropy is a constant. Nothing is cached across steps, so the figures depend only
-//! on the particle set.
+//! The EM is not stored unless asked for ([`measure_with_map`]). A [`Measurer`]
+//! keeps the expected map's block state between calls, so that tile indices nobody
+//! wrote since the last step are not read again (the figures are those of
+//! [`measure`] to 10⁻¹⁴ relative on real logs); `emslam map` measures through one.
+//! The path entropy walks the trajectory tree one update at a time from the
+//! particles' newest nodes, merging particles as their histories meet (nodes are
+//! shared), and stops walking once one node is left: every older update then has a
+//! single pose, whose floored entropy is a constant. [`measure`] caches nothing
+//! across steps, so its figures depend only on the particle set.
 //!
 //! Every sum runs in a fixed order (particle order, then tile order), so the figures
 //! are bitwise identical whatever the number of threads.
@@ -62,8 +65,8 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use emslam_core::expected::{
-    ExpectedMap, ExpectedMapError, WeightError, expected_map_summary, expected_map_with_summary,
-    normalized_weights,
+    ExpectedMap, ExpectedMapCache, ExpectedMapError, ExpectedMapSummary, WeightError,
+    expected_map_summary, expected_map_with_summary, normalized_weights,
 };
 use emslam_core::gaussian::{area_997, fit_gaussian_2d, gaussian_entropy_2d, gaussian_entropy_3d};
 use emslam_core::grid::CellRect;
@@ -254,6 +257,104 @@ pub fn measure_particles(
     config: &UncertaintyConfig,
     keep_map: bool,
 ) -> Result<(StepMeasures, Option<ExpectedMap>), MeasureError> {
+    measure_from(particles, config, |grids, weights| {
+        if keep_map {
+            expected_map_with_summary(grids, weights).map(|(em, s)| (Some(em), s))
+        } else {
+            expected_map_summary(grids, weights).map(|s| (None, s))
+        }
+    })
+}
+
+/// Every measure of one particle set after another, as a filter steps: [`measure`]
+/// with an [`ExpectedMapCache`] kept between calls, so that a step costs what the
+/// particles changed and disagree on rather than what the map holds (see
+/// [`emslam_core::expected::ExpectedMapCache`]). The figures are those of
+/// [`measure`] to rounding (the tests bound the difference on real logs to 10⁻⁹
+/// relative; it is near 10⁻¹⁴).
+///
+/// Use one measurer per filter: it files what it has seen in the filter's tiles,
+/// and a second measurer of the same tiles would keep overwriting that (both stay
+/// exact, but slow).
+///
+/// # Example
+/// ```
+/// use emslam_core::{LaserScan, Pose2};
+/// use emslam_slam::uncertainty::{Measurer, UncertaintyConfig, measure};
+/// use emslam_slam::{Rbpf, RbpfConfig};
+/// let mut filter = Rbpf::new(RbpfConfig { particles: 4, ..RbpfConfig::default() }).unwrap();
+/// let mut measurer = Measurer::new(UncertaintyConfig::default()).unwrap();
+/// let scan = LaserScan {
+///     angle_start: -1.5, angle_step: 0.01, ranges: vec![3.0; 300], no_return_range: 80.0,
+/// };
+/// for i in 0..3 {
+///     filter.process(Pose2::new(0.2 * i as f64, 0.0, 0.0), Pose2::IDENTITY, &scan);
+///     let m = measurer.measure(&filter).unwrap();
+///     let fresh = measure(&filter, &UncertaintyConfig::default()).unwrap();
+///     assert!((m.emi_bits - fresh.emi_bits).abs() <= 1e-9 * fresh.emi_bits);
+/// }
+/// ```
+pub struct Measurer {
+    config: UncertaintyConfig,
+    cache: ExpectedMapCache,
+}
+
+impl Measurer {
+    /// A measurer with no history.
+    ///
+    /// # Errors
+    /// [`MeasureError::Config`] for a bad configuration.
+    pub fn new(config: UncertaintyConfig) -> Result<Self, MeasureError> {
+        config.validate()?;
+        Ok(Measurer {
+            config,
+            cache: ExpectedMapCache::new(),
+        })
+    }
+
+    /// The configuration it measures with.
+    pub fn config(&self) -> &UncertaintyConfig {
+        &self.config
+    }
+
+    /// Every measure of the filter's current particle set.
+    ///
+    /// # Errors
+    /// As [`measure`].
+    pub fn measure(&mut self, filter: &Rbpf) -> Result<StepMeasures, MeasureError> {
+        self.measure_particles(filter.particles())
+    }
+
+    /// Every measure of a particle set (the filter's, as it steps).
+    ///
+    /// # Errors
+    /// As [`measure_particles`].
+    pub fn measure_particles(
+        &mut self,
+        particles: &[Particle],
+    ) -> Result<StepMeasures, MeasureError> {
+        let cache = &mut self.cache;
+        measure_from(particles, &self.config, |grids, weights| {
+            cache.summary(grids, weights).map(|s| (None, s))
+        })
+        .map(|(m, _)| m)
+    }
+
+    /// Bytes of expected-map state the measurer keeps between calls (an estimate).
+    pub fn state_bytes(&self) -> usize {
+        self.cache.state_bytes()
+    }
+}
+
+type EmPass = Result<(Option<ExpectedMap>, ExpectedMapSummary), ExpectedMapError>;
+
+/// The measures of a particle set, with its expected-map pass done by `em_pass`
+/// (on the grids and the normalised weights).
+fn measure_from(
+    particles: &[Particle],
+    config: &UncertaintyConfig,
+    em_pass: impl FnOnce(&[&OccupancyGrid], &[f64]) -> EmPass + Send,
+) -> Result<(StepMeasures, Option<ExpectedMap>), MeasureError> {
     config.validate()?;
     if particles.is_empty() {
         return Err(MeasureError::NoParticles);
@@ -264,13 +365,7 @@ pub fn measure_particles(
     let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
     // The path walk is serial; it runs beside the (parallel) expected-map pass.
     let (em, path) = rayon::join(
-        || {
-            if keep_map {
-                expected_map_with_summary(&grids, &weights).map(|(em, s)| (Some(em), s))
-            } else {
-                expected_map_summary(&grids, &weights).map(|s| (None, s))
-            }
-        },
+        || em_pass(&grids, &weights),
         || path_entropy(particles, &weights, config),
     );
     let (em, summary) = em?;

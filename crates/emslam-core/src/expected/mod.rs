@@ -38,12 +38,24 @@
 //! distinct tiles, while the 3 000 to 5 000 indices the robot has left behind are
 //! shared by all and cost next to nothing).
 //!
+//! [`ExpectedMapCache`] keeps what it learnt of the tiles from one call to the next,
+//! for a filter measured at every step: indices nobody wrote since the last step are
+//! re-weighed from block state without reading a tile (see
+//! [`incremental`](ExpectedMapCache)); the rest go through the same kernel as here.
+//! Cells whose entropy is not in the table (where particles disagree) are summed in
+//! one vectorised pass ([`crate::entropy::entropy_sum_bits`], within 10⁻¹⁴ bits per
+//! cell of the library logarithm).
+//!
 //! [`expected_map_dense`] is the textbook loop, particles × cells over the bounding
 //! rectangle of all maps, kept as the baseline of the benchmark and as a cross-check
 //! in tests (both agree to 10⁻⁶).
 //!
 //! Results are bitwise reproducible whatever the number of rayon threads: each output
 //! tile is computed by one thread, summing its distinct tiles in particle order.
+
+mod incremental;
+
+pub use incremental::ExpectedMapCache;
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -52,6 +64,7 @@ use std::sync::{Arc, LazyLock};
 use rayon::prelude::*;
 
 use crate::OccupancyGrid;
+use crate::entropy::entropy_sum_bits;
 use crate::grid::CellRect;
 use crate::grid::cells::p_occupied_table;
 use crate::grid::tiles::{CellIndex, TILE_CELLS, TILE_SIDE, Tile, TileIndex};
@@ -513,6 +526,8 @@ struct Scratch {
     /// that cell's chunk. Zero between calls: a call clears the chunks it used.
     acc: Vec<f64>,
     memo: EntropyMemo,
+    /// Probabilities of cells whose entropy is left to one vectorised pass.
+    pending: Vec<f32>,
     /// Bits of the last total weight `W` found to leave the probability table as it
     /// is (`(0.5 + W (p − 0.5)) as f32 == p` for every cell value; see
     /// [`table_is_exact`]). Tiles held by every particle all carry the same total.
@@ -524,6 +539,7 @@ impl Scratch {
         Scratch {
             acc: vec![0.0; TILE_CELLS],
             memo: EntropyMemo::new(),
+            pending: Vec::with_capacity(TILE_CELLS),
             exact_total: None,
         }
     }
@@ -683,6 +699,8 @@ fn expected_tile(
     let mut observed = 0u64;
     let mut unobserved = 0u64;
     let memo = &mut scratch.memo;
+    let pending = &mut scratch.pending;
+    pending.clear();
     for (k, reference_chunk) in reference_chunks.iter().enumerate() {
         if pure[k] {
             histogram(reference_chunk, &mut counts);
@@ -706,15 +724,16 @@ fn expected_tile(
                 tile[k * LANES + lane] = p;
             }
             if (p - 0.5).abs() > OBSERVED_TOLERANCE {
-                // The table holds exactly binary_entropy_bits(p_table[r]).
-                let h = if p == p_table[r] {
-                    entropy[r]
+                // The table holds exactly binary_entropy_bits(p_table[r]); other
+                // values wait for one vectorised pass below.
+                if p == p_table[r] {
+                    let h = entropy[r];
+                    observed_entropy[lane] += h;
+                    observed_information[lane] += 1.0 - h;
+                    observed += 1;
                 } else {
-                    memo.entropy_bits(p)
-                };
-                observed_entropy[lane] += h;
-                observed_information[lane] += 1.0 - h;
-                observed += 1;
+                    pending.push(p);
+                }
             } else {
                 unobserved += 1;
             }
@@ -743,8 +762,11 @@ fn expected_tile(
             em.entropy_bits += n as f64;
         }
     }
-    em.entropy_bits += observed_entropy.iter().sum::<f64>() + unobserved as f64;
-    em.information_bits += observed_information.iter().sum::<f64>();
+    let logged = entropy_sum_bits(pending);
+    em.entropy_bits += observed_entropy.iter().sum::<f64>() + logged + unobserved as f64;
+    em.information_bits +=
+        observed_information.iter().sum::<f64>() + (pending.len() as f64 - logged);
+    observed += pending.len() as u64;
     em.observed_cells += observed;
     em.cells = TILE_CELLS as u64;
     particle_information_bits += total * pure_information;

@@ -4,8 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use emslam_core::grid::CellRect;
-use emslam_core::information::{EntropyRegion, grid_information};
+use emslam_core::information::probability_information;
 use emslam_io::mapimage;
 
 use crate::common::{emslam, listing, stderr, stdout};
@@ -198,23 +197,128 @@ fn metrics_period_and_off() {
     assert!(a == b);
 }
 
-/// What `emslam info` should print: `grid_information` of the map's grid over the
-/// image rectangle.
+/// What `emslam info` should print: the measures of the map's pixels as map_server
+/// reads them, `p = value / 100`, over the image rectangle.
 fn measure(path: &Path) -> (mapimage::MapImage, emslam_core::GridInformation) {
-    let img = mapimage::read_map(path).unwrap();
-    let grid = mapimage::grid_from_image(&img);
-    let r = img.resolution;
-    let rect = CellRect {
-        min: grid.cell_from_world([img.origin[0] + 0.5 * r, img.origin[1] + 0.5 * r]),
-        max: grid.cell_from_world([
-            img.origin[0] + (img.width as f64 - 0.5) * r,
-            img.origin[1] + (img.height as f64 - 0.5) * r,
-        ]),
-    };
-    assert_eq!(rect.width(), img.width);
-    assert_eq!(rect.height(), img.height);
-    let info = grid_information(&grid, EntropyRegion::Rect(rect));
+    let (img, mode) = mapimage::read_map_with_mode(path).unwrap();
+    let p: Vec<f64> = mapimage::occupancy_values(&img, mode)
+        .into_iter()
+        .map(|v| if v < 0 { 0.5 } else { f64::from(v) / 100.0 })
+        .collect();
+    let info = probability_information(&p, img.resolution);
     (img, info)
+}
+
+/// Writes `pixels` (w × h) as a PGM with a YAML saying `extra`.
+fn write_map(dir: &Path, name: &str, w: usize, h: usize, pixels: &[u8], extra: &str) -> PathBuf {
+    let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+    pgm.extend_from_slice(pixels);
+    std::fs::write(dir.join(format!("{name}.pgm")), pgm).unwrap();
+    let yaml = dir.join(format!("{name}.yaml"));
+    std::fs::write(
+        &yaml,
+        format!("image: {name}.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n{extra}\n"),
+    )
+    .unwrap();
+    yaml
+}
+
+fn info_json(path: &Path) -> serde_json::Value {
+    let o = emslam(&["info", "--json", path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_str(&stdout(&o)).unwrap()
+}
+
+/// The issue's case: a trinary map whose 1 200 known cells are 0 (occupied) or 255
+/// (free) is certain everywhere it is known: MI = 1 and I = 1 200 bits exactly.
+#[test]
+fn info_reads_a_trinary_map_of_certain_cells_as_certain() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (w, h) = (50, 40);
+    let pixels: Vec<u8> = (0..w * h)
+        .map(|i| match i % 5 {
+            0 => 0,
+            1 | 2 => 255,
+            _ => 205,
+        })
+        .collect();
+    assert_eq!(pixels.iter().filter(|&&v| v != 205).count(), 1200);
+    for extra in [
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary",
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196",
+    ] {
+        let v = info_json(&write_map(tmp.path(), "t", w, h, &pixels, extra));
+        assert_eq!(v["mean_information_bits_per_cell"].as_f64(), Some(1.0));
+        assert_eq!(v["information_bits"].as_f64(), Some(1200.0));
+        assert_eq!(v["observed_cells"].as_u64(), Some(1200));
+        assert_eq!(v["entropy_bits"].as_f64(), Some(800.0));
+        assert_eq!(v["mode"], "trinary");
+    }
+    // negate reads every grey the other way round (unknown is then 50): the same
+    // figures.
+    let negated: Vec<u8> = pixels.iter().map(|&v| 255 - v).collect();
+    let v = info_json(&write_map(
+        tmp.path(),
+        "n",
+        w,
+        h,
+        &negated,
+        "negate: 1\noccupied_thresh: 0.65\nfree_thresh: 0.196",
+    ));
+    assert_eq!(v["information_bits"].as_f64(), Some(1200.0));
+}
+
+/// Scale and raw modes keep the probabilities between the thresholds, as the ROS 2
+/// map server does.
+#[test]
+fn info_reads_scale_and_raw_maps_as_map_server_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Scale, thresholds 0.25 / 0.75: occ = 1 − v/255. v = 127.5·… pick v = 128:
+    // occ = 0.498 → rint(100 (0.498 − 0.25) / 0.5) = 50 → p = 0.5 (unobserved);
+    // v = 64: occ = 0.749 → 100 · 0.998 → 100 (p = 1); v = 191: occ = 0.251 → 0.
+    let yaml = write_map(
+        tmp.path(),
+        "s",
+        4,
+        1,
+        &[128, 64, 191, 0],
+        "negate: 0\noccupied_thresh: 0.75\nfree_thresh: 0.25\nmode: scale",
+    );
+    let (img, mode) = mapimage::read_map_with_mode(&yaml).unwrap();
+    assert_eq!(mode, mapimage::MapMode::Scale);
+    assert_eq!(
+        mapimage::occupancy_values(&img, mode),
+        vec![50, 100, 0, 100]
+    );
+    // Raw: the value is the percentage; above 100 unknown; negate does not apply.
+    let yaml = write_map(
+        tmp.path(),
+        "r",
+        4,
+        1,
+        &[0, 30, 100, 205],
+        "negate: 1\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: raw",
+    );
+    let (img, mode) = mapimage::read_map_with_mode(&yaml).unwrap();
+    assert_eq!(mapimage::occupancy_values(&img, mode), vec![0, 30, 100, -1]);
+    let v = info_json(&yaml);
+    let h30 = emslam_core::information::binary_entropy_bits(0.3);
+    assert_eq!(v["observed_cells"].as_u64(), Some(3));
+    let i = v["information_bits"].as_f64().unwrap();
+    assert!((i - (3.0 - h30)).abs() < 1e-12, "{i}");
+    // --help says how pixels are read.
+    let o = emslam(&["info", "--help"]);
+    let help = stdout(&o);
+    for word in [
+        "trinary",
+        "scale",
+        "raw",
+        "negate",
+        "occupied_thresh",
+        "free_thresh",
+    ] {
+        assert!(help.contains(word), "{word}: {help}");
+    }
 }
 
 #[test]

@@ -41,6 +41,57 @@ pub const DEFAULT_OCCUPIED_THRESH: f64 = 0.65;
 /// map_server's default `free_thresh`.
 pub const DEFAULT_FREE_THRESH: f64 = 0.196;
 
+/// How map_server turns a pixel into an occupancy value (the YAML's `mode`), as
+/// [`occupancy_values`] applies it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum MapMode {
+    /// Occupied above `occupied_thresh`, free below `free_thresh`, unknown between.
+    #[default]
+    Trinary,
+    /// As trinary outside the thresholds; between them, the occupancy scaled
+    /// linearly from `free_thresh` (0 %) to `occupied_thresh` (100 %).
+    Scale,
+    /// The pixel value itself is the occupancy in percent (0..=100); any other
+    /// value is unknown. `negate` does not apply.
+    Raw,
+}
+
+/// The occupancy value map_server publishes for every pixel, row 0 at the top: 0 to
+/// 100 (percent), or −1 for unknown. This follows the ROS 2 map server
+/// (`nav2_map_server`'s `loadMapFromFile`) exactly, for grey pixels: with
+/// `shade = v / 255` and `occ = shade` if `negate` else `1 − shade`, trinary gives
+/// 100 for `occ > occupied_thresh`, 0 for `occ < free_thresh`, −1 otherwise; scale
+/// gives the same outside the thresholds and
+/// `rint((occ − free_thresh) / (occupied_thresh − free_thresh) · 100)` between them;
+/// raw gives `v` where `v ≤ 100` and −1 elsewhere. Colour pixels were reduced to
+/// the mean of their channels when read, and a pixel that is not fully opaque to
+/// 205 (unknown in trinary mode with the usual thresholds; the ROS 1 map server makes
+/// such pixels unknown in scale mode, the ROS 2 one in scale mode too but averages
+/// alpha into the colour in trinary mode).
+pub fn occupancy_values(img: &MapImage, mode: MapMode) -> Vec<i8> {
+    let mut lut = [0i8; 256];
+    for (v, slot) in lut.iter_mut().enumerate() {
+        let shade = v as f64 / 255.0;
+        let occ = if img.negate { shade } else { 1.0 - shade };
+        *slot = match mode {
+            MapMode::Raw => {
+                if v <= 100 {
+                    v as i8
+                } else {
+                    -1
+                }
+            }
+            _ if img.occupied_thresh < occ => 100,
+            _ if occ < img.free_thresh => 0,
+            MapMode::Trinary => -1,
+            MapMode::Scale => ((occ - img.free_thresh) / (img.occupied_thresh - img.free_thresh)
+                * 100.0)
+                .round_ties_even() as i8,
+        };
+    }
+    img.pixels.iter().map(|&v| lut[v as usize]).collect()
+}
+
 /// A map image with its map_server metadata.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapImage {
@@ -297,6 +348,8 @@ fn write_yaml(dir: &Path, stem: &str, image_name: String, img: &MapImage) -> io:
         negate: img.negate,
         occupied_thresh: img.occupied_thresh,
         free_thresh: img.free_thresh,
+        // Not written: map_server's default.
+        mode: MapMode::Trinary,
     };
     let text = yaml::render(&meta);
     crate::write_atomically(&dir.join(format!("{stem}.yaml")), |w| {
@@ -368,6 +421,14 @@ fn assemble(meta: yaml::MapMeta, (width, height, pixels): (usize, usize, Vec<u8>
 /// images, sizes over [`MAX_SIDE`], non-positive or NaN resolutions, origin yaw ≠ 0,
 /// `mode: raw`.
 pub fn read_map(path: &Path) -> Result<MapImage, MapError> {
+    read_map_with_mode(path).map(|(img, _)| img)
+}
+
+/// [`read_map`], with the YAML's `mode` (trinary when the YAML says none).
+///
+/// # Errors
+/// As [`read_map`].
+pub fn read_map_with_mode(path: &Path) -> Result<(MapImage, MapMode), MapError> {
     let bytes = read_bytes(path)?;
     if !is_image(&bytes) {
         let meta = parse_yaml_bytes(&bytes, path)?;
@@ -380,9 +441,10 @@ pub fn read_map(path: &Path) -> Result<MapImage, MapError> {
             _ => PathBuf::from(&image),
         };
         let image_bytes = read_bytes(&image_path)?;
-        return Ok(assemble(
-            meta,
-            decode_image_bytes(&image_bytes, &image_path)?,
+        let mode = meta.mode;
+        return Ok((
+            assemble(meta, decode_image_bytes(&image_bytes, &image_path)?),
+            mode,
         ));
     }
     let sidecar = ["yaml", "yml"]
@@ -400,7 +462,8 @@ pub fn read_map(path: &Path) -> Result<MapImage, MapError> {
             ),
         })?;
     let meta = parse_yaml_bytes(&read_bytes(&sidecar)?, &sidecar)?;
-    Ok(assemble(meta, decode_image_bytes(&bytes, path)?))
+    let mode = meta.mode;
+    Ok((assemble(meta, decode_image_bytes(&bytes, path)?), mode))
 }
 
 /// Writes 8-bit grey pixels (row-major, row 0 at the top) as a PNG, atomically.

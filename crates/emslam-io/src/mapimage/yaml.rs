@@ -13,6 +13,8 @@ pub(super) struct MapMeta {
     pub negate: bool,
     pub occupied_thresh: f64,
     pub free_thresh: f64,
+    /// `mode:` (map_server's default, trinary, when absent).
+    pub mode: super::MapMode,
 }
 
 /// Cuts a trailing `# comment` (a `#` at the start or after a space, outside quotes).
@@ -68,7 +70,7 @@ pub(super) fn parse(text: &str, path: &str) -> Result<MapMeta, MapError> {
     let mut negate = None;
     let mut occupied = None;
     let mut free = None;
-    let mut mode_seen = false;
+    let mut mode = None;
     for (index, raw) in text.lines().enumerate() {
         let line = index + 1;
         let err = |message: String| MapError::Parse {
@@ -156,20 +158,17 @@ pub(super) fn parse(text: &str, path: &str) -> Result<MapMeta, MapError> {
                 }
             }
             "mode" => {
-                match unquote(value).map_err(&err)?.as_str() {
-                    "trinary" | "scale" => {}
-                    "raw" => {
-                        return Err(err(
-                            "mode: raw (pixels are occupancy values) is not supported".into(),
-                        ));
-                    }
+                let m = match unquote(value).map_err(&err)?.as_str() {
+                    "trinary" => super::MapMode::Trinary,
+                    "scale" => super::MapMode::Scale,
+                    "raw" => super::MapMode::Raw,
                     other => {
                         return Err(err(format!(
                             "mode: expected trinary, scale or raw, found {other:?}"
                         )));
                     }
-                }
-                if std::mem::replace(&mut mode_seen, true) {
+                };
+                if mode.replace(m).is_some() {
                     return Err(duplicate());
                 }
             }
@@ -198,6 +197,7 @@ pub(super) fn parse(text: &str, path: &str) -> Result<MapMeta, MapError> {
         negate: negate.unwrap_or(false),
         occupied_thresh,
         free_thresh,
+        mode: mode.unwrap_or_default(),
     })
 }
 
@@ -243,6 +243,15 @@ mod tests {
         assert_eq!(m.origin, [-10.5, 3.0, 0.0]);
         assert!(!m.negate);
         assert_eq!((m.occupied_thresh, m.free_thresh), (0.65, 0.196));
+        assert_eq!(m.mode, super::super::MapMode::Trinary);
+        for (text, mode) in [
+            ("mode: scale", super::super::MapMode::Scale),
+            ("mode: raw", super::super::MapMode::Raw),
+            ("", super::super::MapMode::Trinary),
+        ] {
+            let y = format!("resolution: 1\norigin: [0, 0, 0]\n{text}\n");
+            assert_eq!(parse(&y, "m.yaml").unwrap().mode, mode);
+        }
     }
 
     #[test]
@@ -254,6 +263,7 @@ mod tests {
             negate: true,
             occupied_thresh: 0.65,
             free_thresh: 0.196,
+            mode: super::super::MapMode::Trinary,
         };
         assert_eq!(parse(&render(&m), "r.yaml").unwrap(), m);
     }
@@ -283,7 +293,8 @@ mod tests {
                 "yaw",
             ),
             ("image: a.pgm\njunk line\n", 2, "key: value"),
-            ("image: a.pgm\nmode: raw\n", 2, "raw"),
+            ("image: a.pgm\nmode: rw\n", 2, "trinary, scale or raw"),
+            ("image: a.pgm\nmode: raw\nmode: scale\n", 3, "duplicate"),
             ("image: a.pgm\nnegate: maybe\n", 2, "negate"),
             ("image: a.pgm\nimage: b.pgm\n", 2, "duplicate"),
             ("image: \"a.pgm\n", 1, "quote"),

@@ -79,6 +79,10 @@ const MAX_GROUPS: usize = (FREE as usize) / 2 - 1;
 /// Steps an index must stay held through one tile by every particle before its
 /// block state is dropped (it is then measured from the tile's summary).
 const SETTLE_STEPS: u32 = 16;
+/// Calls in a row an index must be left unwritten before it keeps block state: an
+/// index at the edge of the sensor's range, written every other step, would
+/// otherwise build state only to drop it.
+const QUIET_STEPS: u32 = 4;
 /// Calls an index whose block state cost more than the stateless kernel waits
 /// before trying again.
 const RETRY_AFTER: u32 = 32;
@@ -416,7 +420,7 @@ impl IndexEntry {
         // Against the stateless kernel's chunk comparisons (a rough model of both
         // costs, measured on intel's logs): state that costs more than streaming
         // through the tiles is not worth keeping.
-        let cheaper = work_units < (TILE_CELLS * groups.len()) as u64;
+        let cheaper = work_units < (TILE_CELLS / 4 * groups.len()) as u64;
         (outcome, self.settled < SETTLE_STEPS && cheaper)
     }
 }
@@ -483,9 +487,10 @@ struct IndexOutcome {
 /// let mut b = a.clone();
 /// b.set_log_odds(CellIndex { x: 1, y: 0 }, -90);
 /// let mut cache = ExpectedMapCache::new();
-/// cache.summary(&[&a, &b], &[1.0, 3.0]).unwrap();
-/// cache.summary(&[&a, &b], &[2.0, 1.0]).unwrap();
-/// // Nothing was written since: only the weights are new, no cell is read.
+/// for step in 0..6 {
+///     cache.summary(&[&a, &b], &[1.0 + step as f64, 3.0]).unwrap();
+/// }
+/// // Nothing was written for a while: only the weights are new, no cell is read.
 /// let quiet = cache.summary(&[&a, &b], &[1.0, 1.0]).unwrap();
 /// assert_eq!(quiet.stats.cells_visited, 0);
 /// let stateless = expected_map_summary(&[&a, &b], &[1.0, 1.0]).unwrap();
@@ -602,11 +607,12 @@ impl ExpectedMapCache {
 
 /// What the cache keeps of one tile index between calls.
 enum State {
-    /// Measured without state at the last call, which marked its tiles with this
-    /// id ([`Tile::set_mark`]): if every tile still has it at the next call,
-    /// nothing was written since, and the index starts keeping block state, unless
-    /// the count (calls left) says that block state was found too dear not long ago.
-    Marked(u64, u32),
+    /// Measured without state; its tiles carry this mark ([`Tile::set_mark`]),
+    /// which a write makes dirty. The index starts keeping block state once it has
+    /// been left unwritten for [`QUIET_STEPS`] calls in a row (counted by the
+    /// second number), and not before the third number of calls has passed since
+    /// block state was last found too dear there.
+    Marked(u64, u32, u32),
     /// Block state, kept while no tile of the index is written.
     Entry(Box<IndexEntry>),
 }
@@ -644,15 +650,26 @@ fn measure_index(
     }
     let (mut entry, new) = match slot.take() {
         Some(State::Entry(entry)) => (Some(entry), false),
-        Some(State::Marked(m, 0)) if groups.iter().all(|(tile, _)| tile.mark() == m) => {
-            (Some(Box::new(IndexEntry::new())), true)
+        Some(State::Marked(m, quiet, wait)) => {
+            let quiet = if groups.iter().all(|(tile, _)| tile.mark() == m) {
+                quiet + 1
+            } else {
+                0
+            };
+            if quiet >= QUIET_STEPS && wait == 0 {
+                (Some(Box::new(IndexEntry::new())), true)
+            } else {
+                let outcome = stateless(groups, work);
+                let wait = wait.saturating_sub(1);
+                *slot = Some(if quiet > 0 {
+                    State::Marked(m, quiet, wait)
+                } else {
+                    mark(groups, &mut work.ids, wait)
+                });
+                return outcome;
+            }
         }
-        Some(State::Marked(_, wait)) => {
-            let outcome = stateless(groups, work);
-            *slot = Some(mark(groups, &mut work.ids, wait.saturating_sub(1)));
-            return outcome;
-        }
-        _ => (None, false),
+        None => (None, false),
     };
     if let Some(e) = entry.as_mut() {
         let (outcome, keep) = e.step(groups, total, exact, stamp, work);
@@ -690,5 +707,5 @@ fn mark(groups: &[(&Tile, f64)], ids: &mut Ids, wait: u32) -> State {
     for (tile, _) in groups {
         tile.set_mark(m);
     }
-    State::Marked(m, wait)
+    State::Marked(m, 0, wait)
 }

@@ -96,11 +96,14 @@ fn every_write_path_forgets_the_summary_of_the_tile_it_writes() {
         assert_summary_is_fresh(tile);
         assert_ne!(*tile.summary(), old);
     }
-    // Writing a value a cell already holds still forgets (the write does not check).
+    // Writing a value a cell already holds changes nothing, so the tile keeps its
+    // summary (and stays shared with the grids it was copied from).
     let v = b.log_odds(cell(5, 3));
     b.tile(t0).unwrap().summary();
+    let shared = b.clone();
     b.set_log_odds(cell(5, 3), v);
-    assert!(!b.tile(t0).unwrap().has_summary());
+    assert!(b.tile(t0).unwrap().has_summary());
+    assert!(Arc::ptr_eq(b.tile(t0).unwrap(), shared.tile(t0).unwrap()));
 }
 
 #[test]

@@ -186,10 +186,10 @@ fn malformed_maps_name_the_file() {
             "yaw",
         ),
         (
-            "raw",
-            "image: ok.pgm\nmode: raw\nresolution: 0.05\norigin: [0, 0, 0]\n",
+            "mode",
+            "image: ok.pgm\nmode: ternary\nresolution: 0.05\norigin: [0, 0, 0]\n",
             2,
-            "raw",
+            "trinary, scale or raw",
         ),
     ] {
         let p = d.join(format!("{stem}.yaml"));

@@ -3,12 +3,14 @@
 
 mod bag;
 mod bench;
+mod budget;
 mod demo;
 mod eval;
 mod explore;
 mod explore_picture;
 mod figure;
 mod info;
+mod interrupt;
 mod map;
 mod mapscore;
 mod metrics;
@@ -67,15 +69,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))?;
     }
+    // Only the commands that check the flag take over Ctrl-C; the others keep the
+    // default (the process ends at once).
+    let cancel = match &cli.command {
+        Command::Map(_) | Command::Explore(_) | Command::Figure(_) => interrupt::install()?,
+        _ => emslam_core::cancel::Cancel::new(),
+    };
     match cli.command {
-        Command::Map(args) => map::run(args),
+        Command::Map(args) => map::run(args, &cancel),
         Command::Eval(args) => eval::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args, cli.threads),
         Command::Info(args) => info::run(args),
-        Command::Explore(args) => explore::run(args),
-        Command::Figure(args) => figure::run(args),
+        Command::Explore(args) => explore::run(args, &cancel),
+        Command::Figure(args) => figure::run(args, &cancel),
     }
 }
 

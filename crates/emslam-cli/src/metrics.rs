@@ -1,6 +1,7 @@
 //! The uncertainty measures of `emslam map`: after every due filter update, the
 //! measures of [`emslam_slam::uncertainty`] as one row; at the end `metrics.csv`,
-//! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and `expected_map.png`; on
+//! `uncertainty.png` (Fig. 8 e–h of Blanco et al. 2008) and the expected map
+//! (`expected_map.pgm`/`.yaml`/`.png`); on
 //! request, expected-map snapshots `em_XXXXX.png` along the way.
 //!
 //! Each row also goes through the loop-closure detectors of
@@ -62,6 +63,7 @@ pub struct MetricsRecorder {
     last_measure_s: f64,
     snapshot_s: f64,
     snapshots_written: usize,
+    snapshot_paths: Vec<PathBuf>,
 }
 
 impl MetricsRecorder {
@@ -85,6 +87,7 @@ impl MetricsRecorder {
             last_measure_s: 0.0,
             snapshot_s: 0.0,
             snapshots_written: 0,
+            snapshot_paths: Vec::new(),
         }
     }
 
@@ -154,18 +157,32 @@ impl MetricsRecorder {
         }
         if let Some(em) = em {
             let started = Instant::now();
-            if let Some(img) = mapimage::image_from_expected_map(&em, MARGIN_CELLS) {
-                let path = self.out.join(format!("em_{update:05}.png"));
-                mapimage::write_png_gray(&path, img.width, img.height, &img.pixels)
-                    .with_context(|| format!("cannot write {}", path.display()))?;
+            let path = self.out.join(format!("em_{update:05}.png"));
+            let written = mapimage::write_expected_map_picture(
+                &path,
+                &em,
+                MARGIN_CELLS,
+                &mapimage::Picture::default(),
+            )
+            .with_context(|| format!("cannot write {}", path.display()))?;
+            if written.is_some() {
                 self.snapshots_written += 1;
+                self.snapshot_paths.push(path);
             }
             self.snapshot_s += started.elapsed().as_secs_f64();
         }
         Ok(())
     }
 
-    /// Writes `expected_map.png` (+ `.yaml`) of the final particles and, when rows
+    /// Removes the snapshots written so far (a run that failed leaves no outputs).
+    pub fn discard(&self) {
+        for p in &self.snapshot_paths {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+
+    /// Writes `expected_map.pgm` + `.yaml` (the data) and `expected_map.png` (the
+    /// picture) of the final particles, streamed, and, when rows
     /// were recorded, `metrics.csv` and `uncertainty.png`; returns the summary's
     /// part about the measures.
     pub fn finish(&self, filter: &Rbpf) -> anyhow::Result<serde_json::Value> {
@@ -180,16 +197,24 @@ impl MetricsRecorder {
             .context("cannot measure the final particles")?
             .into_iter()
             .fold(f64::INFINITY, f64::min);
-        let (last, em) =
-            measure_with_map(filter, &self.config).context("cannot measure the final particles")?;
-        let img = mapimage::image_from_expected_map(&em, MARGIN_CELLS)
-            .context("the expected map is empty")?;
-        mapimage::write_png_yaml(&self.out, "expected_map", &img).with_context(|| {
+        let last = measure(filter, &self.config).context("cannot measure the final particles")?;
+        let grids: Vec<&emslam_core::OccupancyGrid> =
+            filter.particles().iter().map(|p| &p.grid).collect();
+        mapimage::write_expected_map_files(
+            &self.out,
+            "expected_map",
+            &grids,
+            &filter.weights(),
+            MARGIN_CELLS,
+            &mapimage::Picture::default(),
+        )
+        .with_context(|| {
             format!(
-                "cannot write expected_map.png / expected_map.yaml in {}",
+                "cannot write expected_map.pgm / .yaml / .png in {}",
                 self.out.display()
             )
-        })?;
+        })?
+        .context("the expected map is empty")?;
         if self.enabled() {
             self.write_csv()?;
             self.write_plot()?;

@@ -5,6 +5,7 @@
 //! tiles, and a second cache reading the same tiles.
 use emslam_core::OccupancyGrid;
 use emslam_core::expected::{ExpectedMapCache, expected_map_dense, expected_map_summary};
+use emslam_core::grid::budget::{MemoryBudget, TILE_BYTES};
 use emslam_core::grid::tiles::{BLOCKS, CellIndex, DIRTY, TileIndex};
 use emslam_core::information::{EntropyRegion, grid_information};
 use proptest::prelude::*;
@@ -187,30 +188,51 @@ fn two_caches_reading_the_same_tiles_both_stay_exact() {
 
 #[test]
 fn writes_mark_blocks_and_tiles_dirty_and_unchanged_writes_keep_tiles_shared() {
-    let mut a = OccupancyGrid::new(0.05);
-    a.update_cell(cell(0, 0), -100, 100);
-    let t = TileIndex { x: 0, y: 0 };
-    let tile = a.tile(t).unwrap();
-    for b in 0..BLOCKS {
-        tile.set_block_id(b, 40 + b as u64);
+    // The same with and without a memory budget: a budgeted copy goes through the
+    // store's own copy path, which must keep the ids too, and charge one tile.
+    let budget = std::sync::Arc::new(MemoryBudget::new(1 << 24));
+    for mut a in [
+        OccupancyGrid::new(0.05),
+        OccupancyGrid::with_budget(0.05, budget.clone()),
+    ] {
+        a.update_cell(cell(0, 0), -100, 100);
+        let t = TileIndex { x: 0, y: 0 };
+        let tile = a.tile(t).unwrap();
+        for b in 0..BLOCKS {
+            tile.set_block_id(b, 40 + b as u64);
+        }
+        tile.set_mark(7);
+        let b = a.clone();
+        let used = budget.used_bytes();
+        // At the clamp: the write changes nothing, so nothing is copied or marked.
+        a.update_cell(cell(0, 0), -8, 100);
+        assert!(std::sync::Arc::ptr_eq(
+            a.tile(t).unwrap(),
+            b.tile(t).unwrap()
+        ));
+        assert_eq!(a.tile(t).unwrap().mark(), 7);
+        assert_eq!(
+            budget.used_bytes(),
+            used,
+            "an unchanged write charges nothing"
+        );
+        // A real change copies the tile; the copy marks the written block and itself
+        // dirty and keeps every other id, the original keeps all.
+        a.update_cell(CellIndex { x: 9, y: 0 }, 17, 100);
+        let (copy, original) = (a.tile(t).unwrap(), b.tile(t).unwrap());
+        assert!(!std::sync::Arc::ptr_eq(copy, original));
+        assert_eq!(copy.block_id(1), 41 | DIRTY);
+        assert_eq!(copy.block_id(0), 40);
+        assert_eq!(copy.mark(), 7 | DIRTY);
+        assert_eq!(original.block_id(1), 41);
+        assert_eq!(original.mark(), 7);
+        if a.budget().is_some() {
+            assert_eq!(budget.used_bytes(), used + TILE_BYTES, "one copy charged");
+        }
     }
-    tile.set_mark(7);
-    let b = a.clone();
-    // At the clamp: the write changes nothing, so nothing is copied or marked.
-    a.update_cell(cell(0, 0), -8, 100);
-    assert!(std::sync::Arc::ptr_eq(
-        a.tile(t).unwrap(),
-        b.tile(t).unwrap()
-    ));
-    assert_eq!(a.tile(t).unwrap().mark(), 7);
-    // A real change copies the tile; the copy marks the written block and itself
-    // dirty and keeps every other id, the original keeps all.
-    a.update_cell(CellIndex { x: 9, y: 0 }, 17, 100);
-    let (copy, original) = (a.tile(t).unwrap(), b.tile(t).unwrap());
-    assert!(!std::sync::Arc::ptr_eq(copy, original));
-    assert_eq!(copy.block_id(1), 41 | DIRTY);
-    assert_eq!(copy.block_id(0), 40);
-    assert_eq!(copy.mark(), 7 | DIRTY);
-    assert_eq!(original.block_id(1), 41);
-    assert_eq!(original.mark(), 7);
+    assert_eq!(
+        budget.used_bytes(),
+        0,
+        "every tile and slot array given back"
+    );
 }

@@ -522,9 +522,6 @@ static INFORMATION_BITS: LazyLock<[f64; 256]> = LazyLock::new(|| {
 /// Working memory of [`expected_tile`], one per rayon task, reused from tile to tile
 /// so that no tile index pays for allocating and clearing it.
 struct Scratch {
-    /// `Σ W_g (p_g − 0.5)` per cell over the tiles that differ from the reference in
-    /// that cell's chunk. Zero between calls: a call clears the chunks it used.
-    acc: Vec<f64>,
     memo: EntropyMemo,
     /// Probabilities of cells whose entropy is left to one vectorised pass.
     pending: Vec<f32>,
@@ -537,7 +534,6 @@ struct Scratch {
 impl Scratch {
     fn new() -> Self {
         Scratch {
-            acc: vec![0.0; TILE_CELLS],
             memo: EntropyMemo::new(),
             pending: Vec::with_capacity(TILE_CELLS),
             exact_total: None,
@@ -602,11 +598,9 @@ fn expected_tile(
     scratch: &mut Scratch,
 ) -> TileOutcome {
     const LANES: usize = 8;
-    const CHUNKS: usize = TILE_CELLS / LANES;
     const ROW: usize = TILE_SIDE as usize;
     const ROW_CHUNKS: usize = ROW / LANES;
     let centred = &*CENTRED_P;
-    let information = &*INFORMATION_BITS;
     let entropy = entropy_table_bits();
     let p_table = p_occupied_table();
     let Some((&(reference, reference_weight), others)) = groups.split_first() else {
@@ -635,64 +629,13 @@ fn expected_tile(
         let summary = reference.summary();
         return TileOutcome {
             em: summary.into(),
-            particle_information_bits: total * summary.information_bits,
+            particle_information_bits: weighted_information_bits(groups),
             summarized: true,
         };
     }
-    // Σ_g W_g I_g is gathered with the cells read anyway: the differing chunks of
-    // each tile below, and the reference's chunks with the weight of the tiles that
-    // agree with it there. (The tiles' cached summaries would cost a pass over every
-    // tile rewritten since the last call, which, where particles disagree, is nearly
-    // every tile at every step.)
-    let mut particle_information_bits = 0.0;
+    let particle_information_bits = weighted_information_bits(groups);
 
-    let (reference_chunks, _) = reference.cells().as_chunks::<LANES>();
     let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
-    // The weight of the tiles equal to the reference in each chunk (summed in group
-    // order, so a pure chunk's is bitwise `total`), and whether any tile differs there.
-    let mut weight_on_reference = [reference_weight; CHUNKS];
-    let mut pure = [true; CHUNKS];
-    let acc = &mut scratch.acc[..];
-    for &(tile, weight) in others {
-        let (rows, _) = tile.cells().as_chunks::<ROW>();
-        // Σ over this tile's differing cells of their information, lane by lane so
-        // the additions do not wait on one another.
-        let mut differing_information = [0.0f64; LANES];
-        for (row, (cells, reference_cells)) in rows.iter().zip(reference_rows).enumerate() {
-            // Whole rows are often equal: one test (of eight 8-byte comparisons,
-            // without branches) skips them.
-            let (chunks, _) = cells.as_chunks::<LANES>();
-            let (reference_row_chunks, _) = reference_cells.as_chunks::<LANES>();
-            let row_equal = chunks
-                .iter()
-                .zip(reference_row_chunks)
-                .fold(true, |equal, (a, b)| equal & (a == b));
-            let first = row * ROW_CHUNKS;
-            if row_equal {
-                for w in &mut weight_on_reference[first..first + ROW_CHUNKS] {
-                    *w += weight;
-                }
-                continue;
-            }
-            for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_row_chunks).enumerate()
-            {
-                let k = first + j;
-                if chunk == reference_chunk {
-                    weight_on_reference[k] += weight;
-                    continue;
-                }
-                pure[k] = false;
-                let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
-                for ((a, &v), d) in lanes.zip(&mut differing_information) {
-                    *a += weight * centred[v as u8 as usize];
-                    *d += information[v as u8 as usize];
-                }
-            }
-        }
-        particle_information_bits += weight * differing_information.iter().sum::<f64>();
-    }
-    // Pure chunks are counted by value; the others are measured cell by cell, lane by
-    // lane, and their accumulators cleared for the next call.
     let mut counts = [[0u32; 256]; 4];
     let mut observed_entropy = [0.0f64; LANES];
     let mut observed_information = [0.0f64; LANES];
@@ -701,53 +644,88 @@ fn expected_tile(
     let memo = &mut scratch.memo;
     let pending = &mut scratch.pending;
     pending.clear();
-    for (k, reference_chunk) in reference_chunks.iter().enumerate() {
-        if pure[k] {
-            histogram(reference_chunk, &mut counts);
-            if let Some(tile) = out.as_deref_mut() {
-                let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
-                for (p, &r) in cells.zip(reference_chunk) {
-                    *p = (0.5 + total * centred[r as u8 as usize]) as f32;
+    // Row by row across the tiles, so that the accumulators of one row (half a
+    // kilobyte) stay in the first-level cache beside the rows streamed through.
+    for (row, reference_cells) in reference_rows.iter().enumerate() {
+        let (reference_chunks, _) = reference_cells.as_chunks::<LANES>();
+        // The weight of the tiles equal to the reference in each chunk (summed in
+        // group order, so a pure chunk's is bitwise `total`), whether any tile
+        // differs there, and `Σ W_g (p_g − 0.5)` over the tiles that differ.
+        let mut weight_on_reference = [reference_weight; ROW_CHUNKS];
+        let mut pure = [true; ROW_CHUNKS];
+        let mut acc = [0.0f64; ROW];
+        for &(tile, weight) in others {
+            let (rows, _) = tile.cells().as_chunks::<ROW>();
+            let (chunks, _) = rows[row].as_chunks::<LANES>();
+            // Whole rows are often equal: one test (of eight 8-byte comparisons,
+            // without branches) skips them.
+            let row_equal = chunks
+                .iter()
+                .zip(reference_chunks)
+                .fold(true, |equal, (a, b)| equal & (a == b));
+            if row_equal {
+                for w in &mut weight_on_reference {
+                    *w += weight;
+                }
+                continue;
+            }
+            for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_chunks).enumerate() {
+                if chunk == reference_chunk {
+                    weight_on_reference[j] += weight;
+                    continue;
+                }
+                pure[j] = false;
+                let lanes = acc[j * LANES..(j + 1) * LANES].iter_mut().zip(chunk);
+                for (a, &v) in lanes {
+                    *a += weight * centred[v as u8 as usize];
                 }
             }
-            continue;
         }
-        let w = weight_on_reference[k];
-        let mut chunk_information = 0.0;
-        let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut();
-        for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
-            let r = r as u8 as usize;
-            chunk_information += information[r];
-            let p = (0.5 + (*a + w * centred[r])) as f32;
-            *a = 0.0;
-            if let Some(tile) = out.as_deref_mut() {
-                tile[k * LANES + lane] = p;
+        // Pure chunks are counted by value; the others are measured cell by cell,
+        // lane by lane.
+        for (j, reference_chunk) in reference_chunks.iter().enumerate() {
+            let k = row * ROW_CHUNKS + j;
+            if pure[j] {
+                histogram(reference_chunk, &mut counts);
+                if let Some(tile) = out.as_deref_mut() {
+                    let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
+                    for (p, &r) in cells.zip(reference_chunk) {
+                        *p = (0.5 + total * centred[r as u8 as usize]) as f32;
+                    }
+                }
+                continue;
             }
-            if (p - 0.5).abs() > OBSERVED_TOLERANCE {
-                // The table holds exactly binary_entropy_bits(p_table[r]); other
-                // values wait for one vectorised pass below.
-                if p == p_table[r] {
-                    let h = entropy[r];
-                    observed_entropy[lane] += h;
-                    observed_information[lane] += 1.0 - h;
-                    observed += 1;
+            let w = weight_on_reference[j];
+            let lanes = acc[j * LANES..(j + 1) * LANES].iter();
+            for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
+                let r = r as u8 as usize;
+                let p = (0.5 + (*a + w * centred[r])) as f32;
+                if let Some(tile) = out.as_deref_mut() {
+                    tile[k * LANES + lane] = p;
+                }
+                if (p - 0.5).abs() > OBSERVED_TOLERANCE {
+                    // The table holds exactly binary_entropy_bits(p_table[r]); other
+                    // values wait for one vectorised pass below.
+                    if p == p_table[r] {
+                        let h = entropy[r];
+                        observed_entropy[lane] += h;
+                        observed_information[lane] += 1.0 - h;
+                        observed += 1;
+                    } else {
+                        pending.push(p);
+                    }
                 } else {
-                    pending.push(p);
+                    unobserved += 1;
                 }
-            } else {
-                unobserved += 1;
             }
         }
-        particle_information_bits += w * chunk_information;
     }
     let mut em = CellSums::default();
-    let mut pure_information = 0.0;
     for (value, &c) in centred.iter().enumerate() {
         let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
         if n == 0 {
             continue;
         }
-        pure_information += n as f64 * information[value];
         let p = (0.5 + total * c) as f32;
         if (p - 0.5).abs() > OBSERVED_TOLERANCE {
             let h = if p == p_table[value] {
@@ -769,12 +747,31 @@ fn expected_tile(
     observed += pending.len() as u64;
     em.observed_cells += observed;
     em.cells = TILE_CELLS as u64;
-    particle_information_bits += total * pure_information;
     TileOutcome {
         em,
         particle_information_bits,
         summarized: false,
     }
+}
+
+/// `Σ_g W_g I(tile_g)` from the tiles' own information sums
+/// ([`Tile::information_bits`], kept by their writes as exact integers, so a tile
+/// rewritten at every step costs nothing to ask). The weights of tiles with the same
+/// sum are added first (in group order), so tiles holding the same cells give
+/// bitwise what one tile holding them with the summed weight gives.
+fn weighted_information_bits(groups: &[(&Tile, f64)]) -> f64 {
+    let mut by_information: Vec<(f64, f64)> = Vec::with_capacity(groups.len());
+    for &(tile, weight) in groups {
+        let information = tile.information_bits();
+        match by_information
+            .iter_mut()
+            .find(|(i, _)| i.to_bits() == information.to_bits())
+        {
+            Some((_, w)) => *w += weight,
+            None => by_information.push((information, weight)),
+        }
+    }
+    by_information.iter().fold(0.0, |sum, &(i, w)| sum + w * i)
 }
 
 /// The expected map by the textbook loop: for every particle, for every cell of the

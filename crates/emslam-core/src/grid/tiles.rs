@@ -30,7 +30,7 @@
 //! [`super::budget`]).
 
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, LazyLock, OnceLock};
 
 use super::budget::{Charge, MemoryBudget, SLOT_BYTES};
 use super::cells::LogOdds;
@@ -103,6 +103,20 @@ pub const BLOCKS: usize = BLOCKS_PER_SIDE * BLOCKS_PER_SIDE;
 /// ([`Tile::block_id`]); the other bits still name what it held before.
 pub const DIRTY: u64 = 1 << 63;
 
+/// Bits of information one unit of [`Tile::information_bits`]'s integer sum is
+/// worth: 2⁻⁴⁸, so that a tile's 4096 cells sum below 2⁶⁰.
+const INFORMATION_UNIT_BITS: f64 = 1.0 / (1u64 << 48) as f64;
+/// "Not computed yet" for a tile's information sum (no sum reaches it).
+const UNKNOWN_INFORMATION: u64 = u64::MAX;
+
+/// The information `1 − H` of each cell value (index `value as u8`), in units of
+/// [`INFORMATION_UNIT_BITS`], rounded to the nearest unit (an error of at most
+/// 2⁻⁴⁹ bits per cell; exactly 0 for the unknown value).
+static INFORMATION_FIXED: LazyLock<[u64; 256]> = LazyLock::new(|| {
+    let h = crate::information::entropy_table_bits();
+    std::array::from_fn(|v| ((1.0 - h[v]) / INFORMATION_UNIT_BITS).round() as u64)
+});
+
 /// The block (row-major, [`BLOCKS_PER_SIDE`] a row) holding the cell at `offset`.
 #[inline]
 pub fn block_of(offset: usize) -> usize {
@@ -150,6 +164,11 @@ pub struct Tile {
     /// The same for the tile as a whole: 0 or an id a reader stored, [`DIRTY`]
     /// once any cell was written since.
     mark: AtomicU64,
+    /// `Σ (1 − H)` over the cells in units of 2⁻⁴⁸ bits ([`INFORMATION_FIXED`]), or
+    /// [`UNKNOWN_INFORMATION`] until first asked for. Kept by every [`Tile::set`]
+    /// (an integer sum is exact, so it does not depend on the order of the writes);
+    /// atomic so that a reader holding the tile shared can fill it in.
+    information: AtomicU64,
     /// The budget this tile's memory is charged to, if any: never read, held for
     /// its `Drop`, which gives the bytes back.
     #[allow(dead_code)]
@@ -177,6 +196,7 @@ impl Tile {
             summary: OnceLock::new(),
             block_ids: std::array::from_fn(|_| AtomicU64::new(0)),
             mark: AtomicU64::new(0),
+            information: AtomicU64::new(UNKNOWN_INFORMATION),
             charge: None,
         }
     }
@@ -190,6 +210,7 @@ impl Tile {
                 AtomicU64::new(self.block_ids[b].load(Ordering::Relaxed))
             }),
             mark: AtomicU64::new(self.mark.load(Ordering::Relaxed)),
+            information: AtomicU64::new(self.information.load(Ordering::Relaxed)),
             charge,
         }
     }
@@ -207,6 +228,13 @@ impl Tile {
         self.summary.take();
         *self.block_ids[block_of(offset)].get_mut() |= DIRTY;
         *self.mark.get_mut() |= DIRTY;
+        let information = self.information.get_mut();
+        if *information != UNKNOWN_INFORMATION {
+            let fixed = &*INFORMATION_FIXED;
+            *information = information
+                .wrapping_sub(fixed[self.cells[offset] as u8 as usize])
+                .wrapping_add(fixed[value as u8 as usize]);
+        }
         self.cells[offset] = value;
     }
 
@@ -220,7 +248,24 @@ impl Tile {
             *id.get_mut() |= DIRTY;
         }
         *self.mark.get_mut() |= DIRTY;
+        *self.information.get_mut() = UNKNOWN_INFORMATION;
         &mut self.cells
+    }
+
+    /// `Σ (1 − H)` over the tile's cells, bits (the `information_bits` of its
+    /// [`TileSummary`], to within 2⁻⁴⁹ bits per cell): kept up to date by every
+    /// [`Tile::set`], so that reading it costs nothing after the first time (one
+    /// pass over the cells). The expected map weighs the particles' own map
+    /// information with it.
+    #[inline]
+    pub fn information_bits(&self) -> f64 {
+        let mut fixed = self.information.load(Ordering::Relaxed);
+        if fixed == UNKNOWN_INFORMATION {
+            let table = &*INFORMATION_FIXED;
+            fixed = self.cells.iter().map(|&v| table[v as u8 as usize]).sum();
+            self.information.store(fixed, Ordering::Relaxed);
+        }
+        fixed as f64 * INFORMATION_UNIT_BITS
     }
 
     /// The id a reader filed block `block`'s cells under (0 if none), with [`DIRTY`]
@@ -511,6 +556,44 @@ impl TileStore {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tile_keeps_its_information_through_writes_copies_and_bulk_edits() {
+        let close = |t: &Tile| {
+            let (kept, summed) = (t.information_bits(), t.summary().information_bits);
+            assert!(
+                (kept - summed).abs() <= 1e-12 * summed.max(1.0),
+                "{kept} vs {summed}"
+            );
+        };
+        let mut tile = Tile::unknown();
+        assert_eq!(tile.information_bits(), 0.0);
+        // Asked once, then kept by every write: values in and out of the clamp,
+        // rewrites of the same cell, back to unknown.
+        for i in 0..20_000usize {
+            let offset = (i * 7919) % TILE_CELLS;
+            let value = ((i * 37) % 255) as i32 - 127;
+            tile.set(offset, if i % 11 == 0 { 0 } else { value as LogOdds });
+            if i % 1000 == 0 {
+                close(&tile);
+            }
+        }
+        close(&tile);
+        // A copy keeps the sum and both follow their own writes.
+        let mut copy = tile.clone();
+        copy.set(5, 100);
+        tile.set(5, -100);
+        close(&copy);
+        close(&tile);
+        // A bulk edit forgets it; the next read sums the cells again.
+        tile.cells_mut().fill(-127);
+        close(&tile);
+        let fresh = Tile::from_cells(*tile.cells());
+        assert_eq!(
+            fresh.information_bits().to_bits(),
+            tile.information_bits().to_bits()
+        );
+    }
 
     #[test]
     fn split_and_rebuild_cells_including_negative() {

@@ -177,10 +177,6 @@ fn run(log_path: &Path, options: &Options) {
         );
     }
     println!(
-        "  measurer state at the end: {:.1} MB",
-        measurer.state_bytes() as f64 / 1e6
-    );
-    println!(
         "  {:>6} {:>12} {:>10} {:>10} {:>14}",
         "fifth", "observed m²", "indices", "distinct", "measure ms/upd"
     );

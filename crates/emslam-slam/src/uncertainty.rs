@@ -44,10 +44,10 @@
 //! `Σᵢ wᵢ H(mᵢ) = |R| − Σᵢ wᵢ I(mᵢ)`, so the joint entropy's map term costs nothing
 //! more. (With a fixed rectangle, the entropy of each distinct tile inside it is
 //! computed once and weighted by the summed weights of the particles holding it.)
-//! The EM is not stored unless asked for ([`measure_with_map`]). A [`Measurer`]
-//! keeps the expected map's block state between calls, so that tile indices nobody
-//! wrote since the last step are not read again (the figures are those of
-//! [`measure`] to 10⁻¹⁴ relative on real logs); `emslam map` measures through one.
+//! The particles' own map information `I(mᵢ)` is read from their tiles, which keep
+//! it through every write ([`Tile::information_bits`]), so that pass does not look
+//! it up cell by cell. The EM is not stored unless asked for ([`measure_with_map`]);
+//! `emslam map` measures through a [`Measurer`].
 //! The path entropy walks the trajectory tree one update at a time from the
 //! particles' newest nodes, merging particles as their histories meet (nodes are
 //! shared), and stops walking once one node is left: every older update then has a
@@ -65,8 +65,8 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use emslam_core::expected::{
-    ExpectedMap, ExpectedMapCache, ExpectedMapError, ExpectedMapSummary, WeightError,
-    expected_map_summary, expected_map_with_summary, normalized_weights,
+    ExpectedMap, ExpectedMapError, ExpectedMapSummary, WeightError, expected_map_summary,
+    expected_map_with_summary, normalized_weights,
 };
 use emslam_core::gaussian::{area_997, fit_gaussian_2d, gaussian_entropy_2d, gaussian_entropy_3d};
 use emslam_core::grid::CellRect;
@@ -266,16 +266,17 @@ pub fn measure_particles(
     })
 }
 
-/// Every measure of one particle set after another, as a filter steps: [`measure`]
-/// with an [`ExpectedMapCache`] kept between calls, so that a step costs what the
-/// particles changed and disagree on rather than what the map holds (see
-/// [`emslam_core::expected::ExpectedMapCache`]). The figures are those of
-/// [`measure`] to rounding (the tests bound the difference on real logs to 10⁻⁹
-/// relative; it is near 10⁻¹⁴).
+/// Every measure of one particle set after another, as a filter steps (what
+/// `emslam map` calls after every update): [`measure`] with its configuration
+/// checked once.
 ///
-/// Use one measurer per filter: it files what it has seen in the filter's tiles,
-/// and a second measurer of the same tiles would keep overwriting that (both stay
-/// exact, but slow).
+/// It measures the expected map with the stateless pass
+/// ([`emslam_core::expected::expected_map_summary`]), not with an
+/// [`ExpectedMapCache`](emslam_core::expected::ExpectedMapCache): on real logs every particle weight changes at every step,
+/// so every cell where the particles disagree is weighed again anyway, and the
+/// cache's bookkeeping (a mark read and written in every distinct tile at every
+/// step) cost more than the reads it saved (intel, first 700 updates: 25.7–27.0 %
+/// of the mapping CPU through the cache, 22.2–22.5 % without).
 ///
 /// # Example
 /// ```
@@ -296,7 +297,6 @@ pub fn measure_particles(
 /// ```
 pub struct Measurer {
     config: UncertaintyConfig,
-    cache: ExpectedMapCache,
 }
 
 impl Measurer {
@@ -306,10 +306,7 @@ impl Measurer {
     /// [`MeasureError::Config`] for a bad configuration.
     pub fn new(config: UncertaintyConfig) -> Result<Self, MeasureError> {
         config.validate()?;
-        Ok(Measurer {
-            config,
-            cache: ExpectedMapCache::new(),
-        })
+        Ok(Measurer { config })
     }
 
     /// The configuration it measures with.
@@ -333,16 +330,10 @@ impl Measurer {
         &mut self,
         particles: &[Particle],
     ) -> Result<StepMeasures, MeasureError> {
-        let cache = &mut self.cache;
         measure_from(particles, &self.config, |grids, weights| {
-            cache.summary(grids, weights).map(|s| (None, s))
+            expected_map_summary(grids, weights).map(|s| (None, s))
         })
         .map(|(m, _)| m)
-    }
-
-    /// Bytes of expected-map state the measurer keeps between calls (an estimate).
-    pub fn state_bytes(&self) -> usize {
-        self.cache.state_bytes()
     }
 }
 

@@ -20,10 +20,11 @@
 //! sum of rounded halves.
 //!
 //! The same pass measures each expected-map cell as it computes it, so
-//! [`expected_map_summary`] gives the EMI, EMMI and `N_obs` (and, from the same cells,
-//! the weighted information `Σᵢ wᵢ I(mᵢ)` of the particles' own maps, the map term of
-//! the joint entropy) without storing the expected map or reading it again; a filter
-//! can afford that at every step. [`expected_map_with_summary`] does both.
+//! [`expected_map_summary`] gives the EMI, EMMI and `N_obs` (and the weighted
+//! information `Σᵢ wᵢ I(mᵢ)` of the particles' own maps, the map term of the joint
+//! entropy, from the sums the tiles keep through their writes,
+//! [`Tile::information_bits`]) without storing the expected map or reading it again;
+//! a filter can afford that at every step. [`expected_map_with_summary`] does both.
 //!
 //! **What it costs.** A lattice index that every weighted particle holds through one
 //! tile is that tile's own expected map, so its figures are the tile's remembered
@@ -31,17 +32,29 @@
 //! ([`ExpectedMapStats::summarized_tiles`] counts them). Elsewhere the work is the
 //! comparison of every distinct tile with the first one and a look-up per cell of the
 //! chunks where they differ, so it follows how many tiles the particles disagree on.
-//! On real logs that is most of it: each particle rewrites every tile in its sensor's
-//! range at every update, so between resamplings the tiles near the robot are held
-//! through 10 to 20 distinct tiles each (intel: about 1 900 distinct tiles over 115
-//! indices, almost none shared by all; fr-clinic late in the log: 8 000 to 15 000
+//! On real logs that is most of it: between resamplings the tiles near the robot are
+//! held through 10 to 20 distinct tiles each (intel: about 1 900 distinct tiles over
+//! 115 indices, almost none shared by all; fr-clinic late in the log: 8 000 to 15 000
 //! distinct tiles, while the 3 000 to 5 000 indices the robot has left behind are
-//! shared by all and cost next to nothing).
+//! shared by all and cost next to nothing). The tiles are walked row by row across
+//! the distinct tiles, so one row's accumulators stay in the first-level cache.
 //!
-//! [`ExpectedMapCache`] keeps what it learnt of the tiles from one call to the next,
-//! for a filter measured at every step: indices nobody wrote since the last step are
-//! re-weighed from block state without reading a tile (see
-//! [`incremental`](ExpectedMapCache)); the rest go through the same kernel as here.
+//! Why it streams rather than keeping state between steps: a step *writes* little
+//! (on intel 2–7 % of the (distinct tile, 8 × 8 block) pairs change per update), but
+//! every particle weight changes, so every cell where the particles disagree must be
+//! weighed again: about 1.1 million (cell, distinct content) values differ from the
+//! per-cell majority at each intel update, over 137 000 cells. Kept as block state
+//! (contents filed by id, tiles known by mark, the differing cells compiled per
+//! block) that is 5 MB or more read from scattered memory per update, which measured
+//! slower than streaming the 8 MB of distinct tiles front to back (intel, 700
+//! updates: 6.8 ms per update against 4.3 ms).
+//!
+//! [`ExpectedMapCache`] keeps what it learnt of the tiles from one call to the next:
+//! indices nobody wrote since the last step are re-weighed from block state without
+//! reading a tile (see [`incremental`](ExpectedMapCache)); the rest go through the
+//! same kernel as here. It pays for particle sets that mostly stand still; on the
+//! real logs its bookkeeping costs more than it saves, so the filter's measurer
+//! streams instead.
 //! Cells whose entropy is not in the table (where particles disagree) are summed in
 //! one vectorised pass ([`crate::entropy::entropy_sum_bits`], within 10⁻¹⁴ bits per
 //! cell of the library logarithm).

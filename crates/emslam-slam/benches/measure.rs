@@ -7,8 +7,10 @@
 //! Per log it prints the CPU time of the mapping, of the measures and their ratio,
 //! the cost per update, and how it evolves as the map grows (the run cut in fifths:
 //! map area, distinct tiles, indices where the particles disagree, cost per update).
-//! `--stateless` also times the stateless [`measure`] on the same particle sets (the
-//! previous implementation, kept for the comparison); `--check K` compares the EMI and
+//! `--stateless` also times [`measure`] on the same particle sets, right after the
+//! measurer (so on tiles the measurer has just brought into the caches: a lower bound
+//! for whatever the measurer does; today both run the same pass); `--check K` compares
+//! the EMI and
 //! EMMI with the dense textbook loop every K updates and prints the largest relative
 //! difference. Neither enters the mapping or measure times.
 //!

@@ -55,6 +55,7 @@
 //! same kernel as here. It pays for particle sets that mostly stand still; on the
 //! real logs its bookkeeping costs more than it saves, so the filter's measurer
 //! streams instead.
+//!
 //! Cells whose entropy is not in the table (where particles disagree) are summed in
 //! one vectorised pass ([`crate::entropy::entropy_sum_bits`], within 10⁻¹⁴ bits per
 //! cell of the library logarithm).

@@ -4,8 +4,8 @@
 //! decision, scored against the world like `emslam demo`.
 //!
 //! The algorithms are in `emslam-explore`; this module parses flags into its
-//! configuration, writes the files and scores the result ([`score`], shared with
-//! `emslam figure exploration`).
+//! configuration, writes the files and reports; the scoring is
+//! [`emslam_experiments::explore`]'s, shared with `emslam figure exploration`.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -15,22 +15,16 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
-use emslam_core::Pose2;
 use emslam_core::cancel::Cancel;
-use emslam_core::evaluation::{AbsoluteTrajectoryErrors, Alignment};
-use emslam_explore::{
-    Decision, Exploration, ExploreConfig, Policy, Setup, Termination, explore_until,
-};
+use emslam_experiments::explore::{Scored, filter_config, run_scored, setup, trajectories};
+use emslam_experiments::plural;
+use emslam_experiments::simulation::{load_scenario, world_and_start, write_maps};
+use emslam_explore::{ExploreConfig, Policy, Termination};
 use emslam_io::mapimage;
-use emslam_io::trajectory::{Stamped, write_trajectory};
-use emslam_sim::{Scenario, World};
-use emslam_slam::RbpfConfig;
+use emslam_io::trajectory::write_trajectory;
 use emslam_slam::uncertainty::{UncertaintyConfig, measure_with_map};
 
-use crate::eval::{DEFAULT_TOLERANCE_CELLS, ate, score_with};
-use crate::mapscore::MapScore;
-use crate::simulate::{load_scenario, world_and_start};
-use crate::util::{ensure_dir, write_json};
+use crate::util::{commit, ensure_dir, stage, write_json};
 
 /// The policies, as flags.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -112,133 +106,6 @@ pub struct ExploreArgs {
     pub quiet: bool,
 }
 
-/// One exploration with its scores.
-pub struct Scored {
-    /// The run.
-    pub exploration: Exploration,
-    /// The most likely map against the world.
-    pub map: MapScore,
-    /// Its trajectory against the truth (best rigid alignment).
-    pub ate: AbsoluteTrajectoryErrors,
-    /// Ground-truth returns to places left ≥ 30 m of travel earlier.
-    pub true_revisits: usize,
-    /// Wall time, seconds.
-    pub wall_s: f64,
-}
-
-/// The filter of an exploration: the defaults with `particles`, `resolution`, `seed`.
-pub fn filter_config(particles: usize, resolution: f64, seed: u64) -> anyhow::Result<RbpfConfig> {
-    let mut c = RbpfConfig {
-        particles,
-        seed,
-        ..RbpfConfig::default()
-    };
-    c.grid.resolution = resolution;
-    c.validate().context("invalid filter parameters")?;
-    Ok(c)
-}
-
-/// The estimate and the truth per scan, stamped.
-pub fn trajectories(e: &Exploration) -> (Vec<Stamped>, Vec<Stamped>) {
-    let estimate = e
-        .steps
-        .iter()
-        .zip(e.session.corrected_trajectory())
-        .map(|(s, pose)| Stamped {
-            timestamp: s.timestamp,
-            pose,
-        })
-        .collect();
-    let truth = e
-        .steps
-        .iter()
-        .map(|s| Stamped {
-            timestamp: s.timestamp,
-            pose: s.world_from_robot,
-        })
-        .collect();
-    (estimate, truth)
-}
-
-/// The simulator and filter set-up of one exploration of `world`.
-pub fn setup<'a>(
-    world: &'a World,
-    start: Pose2,
-    scenario: &Scenario,
-    filter: RbpfConfig,
-    config: &ExploreConfig,
-    policy: Policy,
-    seed: u64,
-) -> Setup<'a> {
-    Setup {
-        world,
-        start,
-        laser: scenario.laser.clone(),
-        odometry: scenario.odometry,
-        robot: scenario.robot.clone(),
-        filter,
-        explore: config.clone(),
-        policy,
-        seed,
-        keep_maps: 0,
-    }
-}
-
-/// Runs one exploration and scores it; with `pictures`, writes a picture per
-/// decision there.
-pub fn run_scored(
-    mut setup: Setup<'_>,
-    pictures: Option<&Path>,
-    cancel: &Cancel,
-) -> anyhow::Result<Scored> {
-    let started = Instant::now();
-    setup.keep_maps = if pictures.is_some() { 2 } else { 0 };
-    let mut observer =
-        |d: &Decision, f: &emslam_slam::Rbpf| -> Result<(), emslam_explore::ExploreError> {
-            if let Some(dir) = pictures {
-                let path = dir.join(format!("decision_{:03}.png", d.index));
-                crate::explore_picture::write(&path, d, f)
-                    .map_err(|e| emslam_explore::ExploreError::Observer(format!("{e:#}")))?;
-            }
-            Ok(())
-        };
-    let exploration = explore_until(&setup, cancel, &mut observer)?;
-    score(setup.world, setup.start, exploration, started)
-}
-
-/// Scores a finished exploration against its world.
-pub fn score(
-    world: &World,
-    start: Pose2,
-    exploration: Exploration,
-    started: Instant,
-) -> anyhow::Result<Scored> {
-    let best = exploration
-        .session
-        .filter()
-        .best()
-        .context("the exploration processed no scan")?;
-    let image = mapimage::image_from_grid(&best.grid, 10).context("the map is empty")?;
-    let map = score_with(
-        &image,
-        world,
-        start,
-        Pose2::IDENTITY,
-        DEFAULT_TOLERANCE_CELLS,
-        None,
-    )?;
-    let (estimate, truth) = trajectories(&exploration);
-    let ate = ate(&estimate, &truth, Alignment::BestRigid)?;
-    let true_revisits = exploration.as_run().loop_closures(30.0, 2.0).events.len();
-    Ok(Scored {
-        exploration,
-        map,
-        ate,
-        true_revisits,
-        wall_s: started.elapsed().as_secs_f64(),
-    })
-}
-
 /// The exploration configuration: defaults (or the file), then the flags.
 fn explore_config(args: &ExploreArgs) -> anyhow::Result<ExploreConfig> {
     let mut c = match &args.config {
@@ -275,29 +142,7 @@ fn write_outputs(out: &Path, args: &ExploreArgs, s: &Scored) -> anyhow::Result<(
     let filter = e.session.filter();
     let best = filter.best().context("no particle")?;
     let (estimate, truth) = trajectories(e);
-    let xy = |v: &[Stamped]| v.iter().map(|s| [s.pose.x, s.pose.y]).collect::<Vec<_>>();
-    let (truth_xy, estimate_xy) = (xy(&truth), xy(&estimate));
-    let lines = [
-        mapimage::Polyline {
-            points_in_world: &truth_xy,
-            color: [40, 170, 40],
-        },
-        mapimage::Polyline {
-            points_in_world: &estimate_xy,
-            color: [220, 30, 30],
-        },
-    ];
-    let frame = mapimage::grid_frame(&best.grid, 10).context("the map is empty")?;
-    let picture = mapimage::Picture {
-        lines: &lines,
-        ..mapimage::Picture::default()
-    };
-    mapimage::write_grid_files(out, "map", &best.grid, &frame, &picture).with_context(|| {
-        format!(
-            "cannot write map.pgm / map.yaml / map.png in {}",
-            out.display()
-        )
-    })?;
+    write_maps(out, &best.grid, &estimate, &truth)?;
     let (_, em) = measure_with_map(filter, &UncertaintyConfig::default())
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let p = out.join("expected_map.png");
@@ -419,8 +264,8 @@ pub fn run(args: ExploreArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         .validate()
         .context("invalid command-line parameters")?;
     let (world, start) = world_and_start(&scenario)?;
-    ensure_dir(&args.out)?;
-    let pictures = (!args.no_pictures).then(|| args.out.join("decisions"));
+    let staged = stage(&args.out)?;
+    let pictures = (!args.no_pictures).then(|| staged.path().join("decisions"));
     if let Some(p) = &pictures {
         ensure_dir(p)?;
     }
@@ -437,7 +282,8 @@ pub fn run(args: ExploreArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         pictures.as_deref(),
         cancel,
     )?;
-    write_outputs(&args.out, &args, &scored)?;
+    write_outputs(staged.path(), &args, &scored)?;
+    commit(staged)?;
     if let (Termination::Interrupted, Err(c)) = (scored.exploration.termination, cancel.check()) {
         eprintln!(
             "{}: exploration stopped after {} decisions and {:.1} m; outputs of the run so far in {} (\"interrupted\": true in summary.json)",
@@ -450,23 +296,26 @@ pub fn run(args: ExploreArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
     }
     if !args.quiet {
         let e = &scored.exploration;
+        let decisions = e.decisions.len();
+        let paths = e.loop_closing_paths();
+        let revisits = scored.true_revisits;
         println!(
-            "{} policy in `{}`, seed {}: {:?} after {} decisions, {:.1} m, {:.0} m² observed",
+            "{} policy in `{}`, seed {}: {} after {decisions} {}, {:.1} m travelled, {:.0} m² observed",
             Policy::from(args.policy).name(),
             scenario.name,
             args.seed,
-            e.termination,
-            e.decisions.len(),
+            e.termination.describe(),
+            plural(decisions, "decision", "decisions"),
             e.distance_m(),
             e.coverage.last().map_or(0.0, |c| c.observed_m2)
         );
         println!(
-            "map error {:.3} %, trajectory error {:.3} m RMS, {} loop-closing paths ({} stopped by EMMI), {} true revisits",
+            "map error {:.3} %, trajectory error {:.3} m RMS, {paths} loop-closing {} ({} stopped by EMMI), {revisits} true {}",
             100.0 * scored.map.error_rate(),
             scored.ate.translation_m.rms,
-            e.loop_closing_paths(),
+            plural(paths, "path", "paths"),
             e.loop_closures_detected(),
-            scored.true_revisits
+            plural(revisits, "revisit", "revisits")
         );
         eprintln!(
             "outputs in {} ({:.1} s)",

@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod cancel;
+pub mod entropy;
 pub mod evaluation;
 pub mod expected;
 pub mod gaussian;

@@ -180,6 +180,9 @@ impl OccupancyGrid {
     /// Fuses `delta` quanta of log-odds into a cell, clamped to `±clamp` quanta.
     /// This is eq. (3) of the paper in log-odds form (prior 0.5). Dropped if the
     /// grid's budget refuses the tile.
+    ///
+    /// A cell already at the clamp that the update would push further is not
+    /// written at all: its tile stays shared with the grids it was copied from.
     #[inline]
     pub fn update_cell(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
         let (t, _) = cell.split();
@@ -191,21 +194,16 @@ impl OccupancyGrid {
     /// [`OccupancyGrid::reserve`]: the hot path of scan insertion.
     #[inline]
     pub(crate) fn update_reserved(&mut self, cell: CellIndex, delta: i16, clamp: i16) {
-        let (t, o) = cell.split();
-        if let Some(tile) = self.tiles.get_mut(t) {
-            let cells = tile.cells_mut();
-            cells[o] = add_clamped(cells[o], delta, clamp);
-        }
+        self.tiles.write(cell, |v| add_clamped(v, delta, clamp));
     }
 
-    /// Sets a cell's log-odds directly (for loading maps and building tests).
+    /// Sets a cell's log-odds directly (for loading maps and building tests). Like
+    /// every write, it allocates the cell's tile if needed, even to store 0.
     /// Dropped if the grid's budget refuses the tile.
     pub fn set_log_odds(&mut self, cell: CellIndex, value: LogOdds) {
-        let (t, o) = cell.split();
+        let (t, _) = cell.split();
         self.tiles.reserve(t, t);
-        if let Some(tile) = self.tiles.get_mut(t) {
-            tile.cells_mut()[o] = value;
-        }
+        self.tiles.write(cell, |_| value);
     }
 
     /// Every allocated tile with its lattice index.

@@ -138,6 +138,7 @@ pub fn write_pgm_yaml_rows(
         negate: false,
         occupied_thresh: super::DEFAULT_OCCUPIED_THRESH,
         free_thresh: super::DEFAULT_FREE_THRESH,
+        mode: super::MapMode::Trinary,
     };
     let text = yaml::render(&meta);
     crate::write_atomically(&dir.join(format!("{stem}.yaml")), |w| {

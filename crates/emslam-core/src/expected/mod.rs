@@ -20,10 +20,11 @@
 //! sum of rounded halves.
 //!
 //! The same pass measures each expected-map cell as it computes it, so
-//! [`expected_map_summary`] gives the EMI, EMMI and `N_obs` (and, from the same cells,
-//! the weighted information `Σᵢ wᵢ I(mᵢ)` of the particles' own maps, the map term of
-//! the joint entropy) without storing the expected map or reading it again; a filter
-//! can afford that at every step. [`expected_map_with_summary`] does both.
+//! [`expected_map_summary`] gives the EMI, EMMI and `N_obs` (and the weighted
+//! information `Σᵢ wᵢ I(mᵢ)` of the particles' own maps, the map term of the joint
+//! entropy, from the sums the tiles keep through their writes,
+//! [`Tile::information_bits`]) without storing the expected map or reading it again;
+//! a filter can afford that at every step. [`expected_map_with_summary`] does both.
 //!
 //! **What it costs.** A lattice index that every weighted particle holds through one
 //! tile is that tile's own expected map, so its figures are the tile's remembered
@@ -31,12 +32,33 @@
 //! ([`ExpectedMapStats::summarized_tiles`] counts them). Elsewhere the work is the
 //! comparison of every distinct tile with the first one and a look-up per cell of the
 //! chunks where they differ, so it follows how many tiles the particles disagree on.
-//! On real logs that is most of it: each particle rewrites every tile in its sensor's
-//! range at every update, so between resamplings the tiles near the robot are held
-//! through 10 to 20 distinct tiles each (intel: about 1 900 distinct tiles over 115
-//! indices, almost none shared by all; fr-clinic late in the log: 8 000 to 15 000
+//! On real logs that is most of it: between resamplings the tiles near the robot are
+//! held through 10 to 20 distinct tiles each (intel: about 1 900 distinct tiles over
+//! 115 indices, almost none shared by all; fr-clinic late in the log: 8 000 to 15 000
 //! distinct tiles, while the 3 000 to 5 000 indices the robot has left behind are
-//! shared by all and cost next to nothing).
+//! shared by all and cost next to nothing). The tiles are walked row by row across
+//! the distinct tiles, so one row's accumulators stay in the first-level cache.
+//!
+//! Why it streams rather than keeping state between steps: a step *writes* little
+//! (on intel 2–7 % of the (distinct tile, 8 × 8 block) pairs change per update), but
+//! every particle weight changes, so every cell where the particles disagree must be
+//! weighed again: about 1.1 million (cell, distinct content) values differ from the
+//! per-cell majority at each intel update, over 137 000 cells. Kept as block state
+//! (contents filed by id, tiles known by mark, the differing cells compiled per
+//! block) that is 5 MB or more read from scattered memory per update, which measured
+//! slower than streaming the 8 MB of distinct tiles front to back (intel, 700
+//! updates: 6.8 ms per update against 4.3 ms).
+//!
+//! [`ExpectedMapCache`] keeps what it learnt of the tiles from one call to the next:
+//! indices nobody wrote since the last step are re-weighed from block state without
+//! reading a tile (see [`incremental`](ExpectedMapCache)); the rest go through the
+//! same kernel as here. It pays for particle sets that mostly stand still; on the
+//! real logs its bookkeeping costs more than it saves, so the filter's measurer
+//! streams instead.
+//!
+//! Cells whose entropy is not in the table (where particles disagree) are summed in
+//! one vectorised pass ([`crate::entropy::entropy_sum_bits`], within 10⁻¹⁴ bits per
+//! cell of the library logarithm).
 //!
 //! [`expected_map_dense`] is the textbook loop, particles × cells over the bounding
 //! rectangle of all maps, kept as the baseline of the benchmark and as a cross-check
@@ -45,6 +67,10 @@
 //! Results are bitwise reproducible whatever the number of rayon threads: each output
 //! tile is computed by one thread, summing its distinct tiles in particle order.
 
+mod incremental;
+
+pub use incremental::ExpectedMapCache;
+
 use std::collections::BTreeMap;
 use std::fmt;
 use std::sync::{Arc, LazyLock};
@@ -52,6 +78,7 @@ use std::sync::{Arc, LazyLock};
 use rayon::prelude::*;
 
 use crate::OccupancyGrid;
+use crate::entropy::entropy_sum_bits;
 use crate::grid::CellRect;
 use crate::grid::cells::p_occupied_table;
 use crate::grid::tiles::{CellIndex, TILE_CELLS, TILE_SIDE, Tile, TileIndex};
@@ -509,10 +536,9 @@ static INFORMATION_BITS: LazyLock<[f64; 256]> = LazyLock::new(|| {
 /// Working memory of [`expected_tile`], one per rayon task, reused from tile to tile
 /// so that no tile index pays for allocating and clearing it.
 struct Scratch {
-    /// `Σ W_g (p_g − 0.5)` per cell over the tiles that differ from the reference in
-    /// that cell's chunk. Zero between calls: a call clears the chunks it used.
-    acc: Vec<f64>,
     memo: EntropyMemo,
+    /// Probabilities of cells whose entropy is left to one vectorised pass.
+    pending: Vec<f32>,
     /// Bits of the last total weight `W` found to leave the probability table as it
     /// is (`(0.5 + W (p − 0.5)) as f32 == p` for every cell value; see
     /// [`table_is_exact`]). Tiles held by every particle all carry the same total.
@@ -522,8 +548,8 @@ struct Scratch {
 impl Scratch {
     fn new() -> Self {
         Scratch {
-            acc: vec![0.0; TILE_CELLS],
             memo: EntropyMemo::new(),
+            pending: Vec::with_capacity(TILE_CELLS),
             exact_total: None,
         }
     }
@@ -586,11 +612,9 @@ fn expected_tile(
     scratch: &mut Scratch,
 ) -> TileOutcome {
     const LANES: usize = 8;
-    const CHUNKS: usize = TILE_CELLS / LANES;
     const ROW: usize = TILE_SIDE as usize;
     const ROW_CHUNKS: usize = ROW / LANES;
     let centred = &*CENTRED_P;
-    let information = &*INFORMATION_BITS;
     let entropy = entropy_table_bits();
     let p_table = p_occupied_table();
     let Some((&(reference, reference_weight), others)) = groups.split_first() else {
@@ -619,116 +643,103 @@ fn expected_tile(
         let summary = reference.summary();
         return TileOutcome {
             em: summary.into(),
-            particle_information_bits: total * summary.information_bits,
+            particle_information_bits: weighted_information_bits(groups),
             summarized: true,
         };
     }
-    // Σ_g W_g I_g is gathered with the cells read anyway: the differing chunks of
-    // each tile below, and the reference's chunks with the weight of the tiles that
-    // agree with it there. (The tiles' cached summaries would cost a pass over every
-    // tile rewritten since the last call, which, where particles disagree, is nearly
-    // every tile at every step.)
-    let mut particle_information_bits = 0.0;
+    let particle_information_bits = weighted_information_bits(groups);
 
-    let (reference_chunks, _) = reference.cells().as_chunks::<LANES>();
     let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
-    // The weight of the tiles equal to the reference in each chunk (summed in group
-    // order, so a pure chunk's is bitwise `total`), and whether any tile differs there.
-    let mut weight_on_reference = [reference_weight; CHUNKS];
-    let mut pure = [true; CHUNKS];
-    let acc = &mut scratch.acc[..];
-    for &(tile, weight) in others {
-        let (rows, _) = tile.cells().as_chunks::<ROW>();
-        // Σ over this tile's differing cells of their information, lane by lane so
-        // the additions do not wait on one another.
-        let mut differing_information = [0.0f64; LANES];
-        for (row, (cells, reference_cells)) in rows.iter().zip(reference_rows).enumerate() {
-            // Whole rows are often equal: one test (of eight 8-byte comparisons,
-            // without branches) skips them.
-            let (chunks, _) = cells.as_chunks::<LANES>();
-            let (reference_row_chunks, _) = reference_cells.as_chunks::<LANES>();
-            let row_equal = chunks
-                .iter()
-                .zip(reference_row_chunks)
-                .fold(true, |equal, (a, b)| equal & (a == b));
-            let first = row * ROW_CHUNKS;
-            if row_equal {
-                for w in &mut weight_on_reference[first..first + ROW_CHUNKS] {
-                    *w += weight;
-                }
-                continue;
-            }
-            for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_row_chunks).enumerate()
-            {
-                let k = first + j;
-                if chunk == reference_chunk {
-                    weight_on_reference[k] += weight;
-                    continue;
-                }
-                pure[k] = false;
-                let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
-                for ((a, &v), d) in lanes.zip(&mut differing_information) {
-                    *a += weight * centred[v as u8 as usize];
-                    *d += information[v as u8 as usize];
-                }
-            }
-        }
-        particle_information_bits += weight * differing_information.iter().sum::<f64>();
-    }
-    // Pure chunks are counted by value; the others are measured cell by cell, lane by
-    // lane, and their accumulators cleared for the next call.
     let mut counts = [[0u32; 256]; 4];
     let mut observed_entropy = [0.0f64; LANES];
     let mut observed_information = [0.0f64; LANES];
     let mut observed = 0u64;
     let mut unobserved = 0u64;
     let memo = &mut scratch.memo;
-    for (k, reference_chunk) in reference_chunks.iter().enumerate() {
-        if pure[k] {
-            histogram(reference_chunk, &mut counts);
-            if let Some(tile) = out.as_deref_mut() {
-                let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
-                for (p, &r) in cells.zip(reference_chunk) {
-                    *p = (0.5 + total * centred[r as u8 as usize]) as f32;
+    let pending = &mut scratch.pending;
+    pending.clear();
+    // Row by row across the tiles, so that the accumulators of one row (half a
+    // kilobyte) stay in the first-level cache beside the rows streamed through.
+    for (row, reference_cells) in reference_rows.iter().enumerate() {
+        let (reference_chunks, _) = reference_cells.as_chunks::<LANES>();
+        // The weight of the tiles equal to the reference in each chunk (summed in
+        // group order, so a pure chunk's is bitwise `total`), whether any tile
+        // differs there, and `Σ W_g (p_g − 0.5)` over the tiles that differ.
+        let mut weight_on_reference = [reference_weight; ROW_CHUNKS];
+        let mut pure = [true; ROW_CHUNKS];
+        let mut acc = [0.0f64; ROW];
+        for &(tile, weight) in others {
+            let (rows, _) = tile.cells().as_chunks::<ROW>();
+            let (chunks, _) = rows[row].as_chunks::<LANES>();
+            // Whole rows are often equal: one test (of eight 8-byte comparisons,
+            // without branches) skips them.
+            let row_equal = chunks
+                .iter()
+                .zip(reference_chunks)
+                .fold(true, |equal, (a, b)| equal & (a == b));
+            if row_equal {
+                for w in &mut weight_on_reference {
+                    *w += weight;
+                }
+                continue;
+            }
+            for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_chunks).enumerate() {
+                if chunk == reference_chunk {
+                    weight_on_reference[j] += weight;
+                    continue;
+                }
+                pure[j] = false;
+                let lanes = acc[j * LANES..(j + 1) * LANES].iter_mut().zip(chunk);
+                for (a, &v) in lanes {
+                    *a += weight * centred[v as u8 as usize];
                 }
             }
-            continue;
         }
-        let w = weight_on_reference[k];
-        let mut chunk_information = 0.0;
-        let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut();
-        for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
-            let r = r as u8 as usize;
-            chunk_information += information[r];
-            let p = (0.5 + (*a + w * centred[r])) as f32;
-            *a = 0.0;
-            if let Some(tile) = out.as_deref_mut() {
-                tile[k * LANES + lane] = p;
+        // Pure chunks are counted by value; the others are measured cell by cell,
+        // lane by lane.
+        for (j, reference_chunk) in reference_chunks.iter().enumerate() {
+            let k = row * ROW_CHUNKS + j;
+            if pure[j] {
+                histogram(reference_chunk, &mut counts);
+                if let Some(tile) = out.as_deref_mut() {
+                    let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
+                    for (p, &r) in cells.zip(reference_chunk) {
+                        *p = (0.5 + total * centred[r as u8 as usize]) as f32;
+                    }
+                }
+                continue;
             }
-            if (p - 0.5).abs() > OBSERVED_TOLERANCE {
-                // The table holds exactly binary_entropy_bits(p_table[r]).
-                let h = if p == p_table[r] {
-                    entropy[r]
+            let w = weight_on_reference[j];
+            let lanes = acc[j * LANES..(j + 1) * LANES].iter();
+            for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
+                let r = r as u8 as usize;
+                let p = (0.5 + (*a + w * centred[r])) as f32;
+                if let Some(tile) = out.as_deref_mut() {
+                    tile[k * LANES + lane] = p;
+                }
+                if (p - 0.5).abs() > OBSERVED_TOLERANCE {
+                    // The table holds exactly binary_entropy_bits(p_table[r]); other
+                    // values wait for one vectorised pass below.
+                    if p == p_table[r] {
+                        let h = entropy[r];
+                        observed_entropy[lane] += h;
+                        observed_information[lane] += 1.0 - h;
+                        observed += 1;
+                    } else {
+                        pending.push(p);
+                    }
                 } else {
-                    memo.entropy_bits(p)
-                };
-                observed_entropy[lane] += h;
-                observed_information[lane] += 1.0 - h;
-                observed += 1;
-            } else {
-                unobserved += 1;
+                    unobserved += 1;
+                }
             }
         }
-        particle_information_bits += w * chunk_information;
     }
     let mut em = CellSums::default();
-    let mut pure_information = 0.0;
     for (value, &c) in centred.iter().enumerate() {
         let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
         if n == 0 {
             continue;
         }
-        pure_information += n as f64 * information[value];
         let p = (0.5 + total * c) as f32;
         if (p - 0.5).abs() > OBSERVED_TOLERANCE {
             let h = if p == p_table[value] {
@@ -743,16 +754,38 @@ fn expected_tile(
             em.entropy_bits += n as f64;
         }
     }
-    em.entropy_bits += observed_entropy.iter().sum::<f64>() + unobserved as f64;
-    em.information_bits += observed_information.iter().sum::<f64>();
+    let logged = entropy_sum_bits(pending);
+    em.entropy_bits += observed_entropy.iter().sum::<f64>() + logged + unobserved as f64;
+    em.information_bits +=
+        observed_information.iter().sum::<f64>() + (pending.len() as f64 - logged);
+    observed += pending.len() as u64;
     em.observed_cells += observed;
     em.cells = TILE_CELLS as u64;
-    particle_information_bits += total * pure_information;
     TileOutcome {
         em,
         particle_information_bits,
         summarized: false,
     }
+}
+
+/// `Σ_g W_g I(tile_g)` from the tiles' own information sums
+/// ([`Tile::information_bits`], kept by their writes as exact integers, so a tile
+/// rewritten at every step costs nothing to ask). The weights of tiles with the same
+/// sum are added first (in group order), so tiles holding the same cells give
+/// bitwise what one tile holding them with the summed weight gives.
+fn weighted_information_bits(groups: &[(&Tile, f64)]) -> f64 {
+    let mut by_information: Vec<(f64, f64)> = Vec::with_capacity(groups.len());
+    for &(tile, weight) in groups {
+        let information = tile.information_bits();
+        match by_information
+            .iter_mut()
+            .find(|(i, _)| i.to_bits() == information.to_bits())
+        {
+            Some((_, w)) => *w += weight,
+            None => by_information.push((information, weight)),
+        }
+    }
+    by_information.iter().fold(0.0, |sum, &(i, w)| sum + w * i)
 }
 
 /// The expected map by the textbook loop: for every particle, for every cell of the

@@ -117,6 +117,23 @@ fn surface_normals(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// A laser-frame point in the world, for a laser at `world_from_laser` whose
+/// heading has sine `s` and cosine `c`.
+#[inline(always)]
+fn to_world(world_from_laser: &Pose2, s: f64, c: f64, p: &[f64; 2]) -> [f64; 2] {
+    [
+        world_from_laser.x + c * p[0] - s * p[1],
+        world_from_laser.y + s * p[0] + c * p[1],
+    ]
+}
+
+/// The world unit vector from a beam's end point back to the sensor, for a beam
+/// of laser-frame bearing `b` (unit vector) and a laser heading of sine `s`, cosine `c`.
+#[inline(always)]
+fn toward_sensor(s: f64, c: f64, b: &[f64; 2]) -> [f64; 2] {
+    [-(c * b[0] - s * b[1]), -(s * b[0] + c * b[1])]
+}
+
 /// Entries of the score table (over the squared distances a window can produce).
 const SCORE_TABLE_SIZE: usize = 1024;
 
@@ -183,11 +200,8 @@ impl ScanMatcher {
     ) {
         let (s, c) = world_from_laser.theta.sin_cos();
         for (p, b) in points.in_laser.iter().zip(&points.bearings) {
-            let end = [
-                world_from_laser.x + c * p[0] - s * p[1],
-                world_from_laser.y + s * p[0] + c * p[1],
-            ];
-            let toward_sensor = [-(c * b[0] - s * b[1]), -(s * b[0] + c * b[1])];
+            let end = to_world(&world_from_laser, s, c, p);
+            let toward_sensor = toward_sensor(s, c, b);
             f(grid.nearest_hit_sq(end, toward_sensor, &self.query));
         }
     }
@@ -265,11 +279,8 @@ impl ScanMatcher {
             if n[0] == 0.0 && n[1] == 0.0 {
                 continue;
             }
-            let end = [
-                world_from_laser.x + c * p[0] - s * p[1],
-                world_from_laser.y + s * p[0] + c * p[1],
-            ];
-            let toward_sensor = [-(c * b[0] - s * b[1]), -(s * b[0] + c * b[1])];
+            let end = to_world(&world_from_laser, s, c, p);
+            let toward_sensor = toward_sensor(s, c, b);
             if grid
                 .nearest_hit_sq(end, toward_sensor, &self.query)
                 .is_none()
@@ -312,14 +323,11 @@ impl ScanMatcher {
         }
         let mut contradicting = 0;
         for (p, b) in points.in_laser.iter().zip(&points.bearings) {
-            let end = [
-                world_from_laser.x + c * p[0] - s * p[1],
-                world_from_laser.y + s * p[0] + c * p[1],
-            ];
+            let end = to_world(&world_from_laser, s, c, p);
             if grid.log_odds(grid.cell_from_world(end)) > self.query.free_at {
                 continue;
             }
-            let toward_sensor = [-(c * b[0] - s * b[1]), -(s * b[0] + c * b[1])];
+            let toward_sensor = toward_sensor(s, c, b);
             if grid
                 .nearest_hit_sq(end, toward_sensor, &self.query)
                 .is_none()

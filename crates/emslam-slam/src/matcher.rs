@@ -200,7 +200,7 @@ impl ScanMatcher {
     ) {
         let (s, c) = world_from_laser.theta.sin_cos();
         for (p, b) in points.in_laser.iter().zip(&points.bearings) {
-            let end = to_world(&world_from_laser, s, c, p);
+            let end = to_world(world_from_laser, s, c, p);
             let toward_sensor = toward_sensor(s, c, b);
             f(grid.nearest_hit_sq(end, toward_sensor, &self.query));
         }

@@ -237,10 +237,14 @@ impl Rbpf {
             odometry: None,
             contradiction_share: 0.0,
         };
+        // The scan as the matcher reads it: the laser odometry needs it at every
+        // scan, the particles at an update; it is prepared once for both.
+        let mut prepared = None;
         // The motion frame: laser odometry where it runs, else wheel odometry.
         let motion_pose = match self.frontend.as_mut() {
             Some(frontend) => {
-                let track = frontend.track(odom_from_robot, &robot_from_laser, scan);
+                let p = prepared.insert(PreparedScan::new(scan, &self.config.matcher));
+                let track = frontend.track(odom_from_robot, &robot_from_laser, scan, p);
                 report.odometry = Some(track);
                 track.pose
             }
@@ -265,7 +269,7 @@ impl Rbpf {
         self.update_odometry.push(odom_from_robot);
         report.update = Some(update);
 
-        let prepared = PreparedScan::new(scan, &self.config.matcher);
+        let prepared = prepared.unwrap_or_else(|| PreparedScan::new(scan, &self.config.matcher));
         let (seed, noise, matcher) = (self.config.seed, self.noise, &self.matcher);
         let mc = &self.config.matcher;
         let (minimum_score, temperature) = (mc.minimum_score, mc.likelihood_temperature);

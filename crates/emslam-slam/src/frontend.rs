@@ -48,8 +48,6 @@ const ROTATION_LENGTH: f64 = 1.0;
 pub struct LaserOdometry {
     fine: ScanMatcher,
     coarse: ScanMatcher,
-    fine_config: MatcherConfig,
-    coarse_config: MatcherConfig,
     maps: [LocalMap; 2],
     /// Age at which a local map is restarted.
     lifetime: f64,
@@ -121,8 +119,6 @@ impl LaserOdometry {
         LaserOdometry {
             fine: ScanMatcher::new(matcher, resolution),
             coarse: ScanMatcher::new(&coarse_config, resolution),
-            fine_config: matcher.clone(),
-            coarse_config,
             maps: [first, empty],
             lifetime: config.local_map_length,
             pose: Pose2::IDENTITY,
@@ -133,12 +129,15 @@ impl LaserOdometry {
         }
     }
 
-    /// Tracks one scan taken at wheel-odometry pose `odom_from_robot`.
+    /// Tracks one scan taken at wheel-odometry pose `odom_from_robot`;
+    /// `prepared` is `scan` prepared with the matcher configuration this front end
+    /// was built with (the filter prepares it once for both).
     pub fn track(
         &mut self,
         odom_from_robot: Pose2,
         robot_from_laser: &Pose2,
         scan: &LaserScan,
+        prepared: &PreparedScan,
     ) -> Track {
         let step = self
             .last_odometry
@@ -157,27 +156,24 @@ impl LaserOdometry {
         } else {
             1
         };
-        let fine_scan = PreparedScan::new(scan, &self.fine_config);
-        if self.maps[reference].scans > 0 && fine_scan.matched_len() > 0 {
+        if self.maps[reference].scans > 0 && prepared.matched_len() > 0 {
             let grid = &self.maps[reference].grid;
-            let coarse_scan = PreparedScan::new(scan, &self.coarse_config);
+            let coarse_scan = PreparedScan::new(scan, self.coarse.config());
             // The fine climb from the prediction, and the coarse stage followed by
             // a fine climb from where it ends, side by side (independent, so the
             // result does not depend on the threads).
             let (from_prediction, from_coarse) = rayon::join(
                 || {
                     self.fine
-                        .optimize(grid, predicted, robot_from_laser, &fine_scan)
+                        .optimize(grid, predicted, robot_from_laser, prepared)
                 },
                 || {
                     let start = self
                         .coarse
                         .optimize(grid, predicted, robot_from_laser, &coarse_scan)
                         .world_from_robot;
-                    (start != predicted).then(|| {
-                        self.fine
-                            .optimize(grid, start, robot_from_laser, &fine_scan)
-                    })
+                    (start != predicted)
+                        .then(|| self.fine.optimize(grid, start, robot_from_laser, prepared))
                 },
             );
             let mut m = from_prediction;
@@ -186,11 +182,11 @@ impl LaserOdometry {
             {
                 m = m2;
             }
-            track.score_fraction = m.score / fine_scan.matched_len() as f64;
-            if track.score_fraction >= self.fine_config.minimum_score {
+            track.score_fraction = m.score / prepared.matched_len() as f64;
+            if track.score_fraction >= self.fine.config().minimum_score {
                 let h =
                     self.fine
-                        .information(grid, &m.world_from_robot, robot_from_laser, &fine_scan);
+                        .information(grid, &m.world_from_robot, robot_from_laser, prepared);
                 let prior = gain::prior_information(self.noise.sigmas(&step), self.pose.theta);
                 let d = gain::difference(&predicted, &m.world_from_robot);
                 let mut c = gain::gain(&h, &prior, &d);
@@ -241,7 +237,7 @@ impl LaserOdometry {
                 &mut map.grid,
                 &world_from_laser,
                 scan,
-                self.fine_config.max_range,
+                self.fine.config().max_range,
             );
             map.scans += 1;
         }
@@ -321,6 +317,12 @@ mod tests {
         }
     }
 
+    /// Tracks `scan` as the filter does, preparing it with the default matcher.
+    fn track(lo: &mut LaserOdometry, odometry: Pose2, scan: &LaserScan) -> Track {
+        let prepared = PreparedScan::new(scan, &crate::config::MatcherConfig::default());
+        lo.track(odometry, &Pose2::IDENTITY, scan, &prepared)
+    }
+
     fn frontend() -> LaserOdometry {
         let c = crate::config::RbpfConfig::default();
         LaserOdometry::new(
@@ -337,7 +339,7 @@ mod tests {
         let mut truth = Pose2::new(-2.0, -0.5, 0.1);
         let mut odometry = Pose2::new(10.0, 3.0, -1.0);
         let first = truth;
-        lo.track(odometry, &Pose2::IDENTITY, &room_scan(truth));
+        track(&mut lo, odometry, &room_scan(truth));
         let mut failed = 0;
         for i in 0..30 {
             // The robot drives 0.1 m forward per scan and turns 0.3 rad at scan
@@ -346,7 +348,7 @@ mod tests {
             let wheel_step = Pose2::new(if (5..10).contains(&i) { -0.1 } else { 0.1 }, 0.0, 0.0);
             truth = truth * true_step;
             odometry = odometry * wheel_step;
-            let t = lo.track(odometry, &Pose2::IDENTITY, &room_scan(truth));
+            let t = track(&mut lo, odometry, &room_scan(truth));
             assert!(t.matched, "scan {i}");
             failed += usize::from(t.odometry_failed);
             // Laser odometry's frame starts at the first scan's pose.
@@ -370,8 +372,8 @@ mod tests {
             ranges: vec![f32::INFINITY; 100],
             no_return_range: 80.0,
         };
-        lo.track(Pose2::IDENTITY, &Pose2::IDENTITY, &empty);
-        let t = lo.track(Pose2::new(0.5, 0.0, 0.2), &Pose2::IDENTITY, &empty);
+        track(&mut lo, Pose2::IDENTITY, &empty);
+        let t = track(&mut lo, Pose2::new(0.5, 0.0, 0.2), &empty);
         assert!(!t.matched);
         assert_eq!(t.pose, Pose2::new(0.5, 0.0, 0.2));
     }

@@ -66,9 +66,6 @@ struct RunFigures {
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
-    if n == 0 {
-        return f64::NAN;
-    }
     if n % 2 == 1 {
         v[n / 2]
     } else {
@@ -76,10 +73,10 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// Median of one figure over runs, `None` when any run lacks it.
+/// Median of one figure over runs, `None` when there is no run or any run lacks it.
 fn median_of(runs: &[RunFigures], f: impl Fn(&RunFigures) -> Option<f64>) -> Option<f64> {
-    let v: Option<Vec<f64>> = runs.iter().map(f).collect();
-    v.map(|mut v| median(&mut v))
+    let mut v: Vec<f64> = runs.iter().map(f).collect::<Option<_>>()?;
+    (!v.is_empty()).then(|| median(&mut v))
 }
 
 /// One run's settings.
@@ -345,22 +342,10 @@ fn run_folder(
         let f = |v: Option<f64>, digits: usize| {
             v.map_or("failed".to_string(), |v| format!("{v:.digits$}"))
         };
-        let trans = f(
-            median_of(&runs, |r| r.error.map(|e| e.0)).filter(|_| !runs.is_empty()),
-            4,
-        );
-        let rot = f(
-            median_of(&runs, |r| r.error.map(|e| e.1)).filter(|_| !runs.is_empty()),
-            3,
-        );
-        let wall = f(
-            median_of(&runs, |r| Some(r.wall_s)).filter(|_| !runs.is_empty()),
-            1,
-        );
-        let rss = f(
-            median_of(&runs, |r| r.peak_rss_mb).filter(|_| !runs.is_empty()),
-            0,
-        );
+        let trans = f(median_of(&runs, |r| r.error.map(|e| e.0)), 4);
+        let rot = f(median_of(&runs, |r| r.error.map(|e| e.1)), 3);
+        let wall = f(median_of(&runs, |r| Some(r.wall_s)), 1);
+        let rss = f(median_of(&runs, |r| r.peak_rss_mb), 0);
         let warnings = runs.iter().map(|r| r.warnings).max().unwrap_or(0);
         if args.markdown {
             println!("| {name} | {trans} | {rot} | {wall} | {rss} | {warnings} |");

@@ -6,7 +6,7 @@
 //! logarithms, and on a building-sized map there are 10⁵ of them at every filter
 //! step. A call to `log2` costs tens of nanoseconds and does not vectorise;
 //! [`log2_bounded`] is written so that the compiler can run it on several lanes at
-//! once, and [`entropy_sum_bits`] feeds it four cells at a time.
+//! once, and [`entropy_sum_bits`] feeds it eight cells at a time.
 //!
 //! **The bound.** For a normal `x > 0` write `x = 2^e · m` with `m ∈ [√½, √2)`, and
 //! `s = (m − 1)/(m + 1)`, so `|s| ≤ (√2 − 1)/(√2 + 1) < 0.1716`. Then
@@ -21,7 +21,7 @@
 //! 2·10⁻¹⁵). Summed over `N` cells the error is below `N · 10⁻¹⁴` bits: on a map of
 //! 10⁶ observed cells with an EMMI of 0.5, a relative error of 2·10⁻¹⁴ in the EMI.
 //!
-//! The sums are taken in a fixed order (four lanes, then the lanes in order), so the
+//! The sums are taken in a fixed order (eight lanes, then the lanes in pairs), so the
 //! result depends only on the input slice.
 
 use std::f64::consts::{LOG2_E, SQRT_2};
@@ -35,20 +35,24 @@ pub const ENTROPY_ERROR_BOUND_BITS: f64 = 1e-14;
 /// float, which vectorises where an integer-to-float conversion would not.
 const TWO_52: f64 = 4_503_599_627_370_496.0;
 
-/// `log₂ x` for a normal, positive, finite `x`, within `4.6·10⁻¹⁶` plus a few units
-/// in the last place (module docs). Other inputs give unspecified results; callers
-/// rule them out.
+/// `x = 2^e · m` with `m ∈ [√½, √2)`, for a normal, positive, finite `x`: `(m, e)`.
 #[inline(always)]
-pub fn log2_bounded(x: f64) -> f64 {
+fn fold(x: f64) -> (f64, f64) {
     let bits = x.to_bits();
     let exponent = f64::from_bits(TWO_52.to_bits() | (bits >> 52)) - TWO_52 - 1023.0;
     // The mantissa as a number in [1, 2).
     let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 1.0f64.to_bits());
     // Folded into [√½, √2): the series converges fastest around 1.
     let above = m > SQRT_2;
-    let m = if above { 0.5 * m } else { m };
-    let e = if above { exponent + 1.0 } else { exponent };
-    let s = (m - 1.0) / (m + 1.0);
+    (
+        if above { 0.5 * m } else { m },
+        if above { exponent + 1.0 } else { exponent },
+    )
+}
+
+/// `log₂(2^e · m)` from `s = (m − 1)/(m + 1)`: the series of the module docs.
+#[inline(always)]
+fn log2_from_series(e: f64, s: f64) -> f64 {
     let t = s * s;
     let series = 1.0
         + t * (1.0 / 3.0
@@ -60,7 +64,21 @@ pub fn log2_bounded(x: f64) -> f64 {
     e + (2.0 * LOG2_E) * (s * series)
 }
 
+/// `log₂ x` for a normal, positive, finite `x`, within `4.6·10⁻¹⁶` plus a few units
+/// in the last place (module docs). Other inputs give unspecified results; callers
+/// rule them out.
+#[inline(always)]
+pub fn log2_bounded(x: f64) -> f64 {
+    let (m, e) = fold(x);
+    log2_from_series(e, (m - 1.0) / (m + 1.0))
+}
+
 /// `H(p)` in bits within [`ENTROPY_ERROR_BOUND_BITS`]; 0 for `p ≤ 0` or `p ≥ 1`.
+///
+/// The two logarithms share one division (the slowest operation here):
+/// `1/((m_p + 1)(m_q + 1))` gives both `s`. That adds three roundings to each `s`,
+/// a relative error below `2.5 · 2⁻⁵³` on `|s| < 0.1716`, i.e. below `1.5·10⁻¹⁶`
+/// in each logarithm (whose derivative in `s` is below 3), far inside the bound.
 ///
 /// # Example
 /// ```
@@ -78,12 +96,18 @@ pub fn binary_entropy_bits_bounded(p: f64) -> f64 {
     let inside = p > 0.0 && p < 1.0;
     let a = if inside { p } else { 0.5 };
     let q = 1.0 - a;
-    let h = -(a * log2_bounded(a) + q * log2_bounded(q));
+    let (ma, ea) = fold(a);
+    let (mq, eq) = fold(q);
+    let (da, dq) = (ma + 1.0, mq + 1.0);
+    let r = 1.0 / (da * dq);
+    let log_a = log2_from_series(ea, (ma - 1.0) * dq * r);
+    let log_q = log2_from_series(eq, (mq - 1.0) * da * r);
+    let h = -(a * log_a + q * log_q);
     if inside { h } else { 0.0 }
 }
 
 /// `Σ H(p)` over `ps`, bits, within `ps.len() · `[`ENTROPY_ERROR_BOUND_BITS`].
-/// Four independent lanes, combined in lane order: the result depends only on `ps`,
+/// Eight independent lanes, combined in pairs in a fixed order: the result depends only on `ps`,
 /// not on the instructions the processor offers (the loop is compiled for the
 /// widest vector unit found at run time, through `pulp`, and every operation in it is
 /// an exactly rounded IEEE operation whatever the width).
@@ -108,8 +132,8 @@ pub fn entropy_sum_bits(ps: &[f32]) -> f64 {
 
 #[inline(always)]
 fn sum_in_lanes(ps: &[f32]) -> f64 {
-    let mut lanes = [0.0f64; 4];
-    let (chunks, rest) = ps.as_chunks::<4>();
+    let mut lanes = [0.0f64; LANES];
+    let (chunks, rest) = ps.as_chunks::<LANES>();
     for chunk in chunks {
         for (lane, &p) in lanes.iter_mut().zip(chunk) {
             *lane += binary_entropy_bits_bounded(p as f64);
@@ -118,8 +142,14 @@ fn sum_in_lanes(ps: &[f32]) -> f64 {
     for (lane, &p) in lanes.iter_mut().zip(rest) {
         *lane += binary_entropy_bits_bounded(p as f64);
     }
-    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+    ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
+        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
 }
+
+/// Independent sums in [`entropy_sum_bits`]: eight, one `f64` lane each of the
+/// widest vectors (AVX-512) and two of the common ones (AVX2), so that the loop keeps
+/// every lane busy whichever it gets, with the same result.
+const LANES: usize = 8;
 
 #[cfg(test)]
 mod tests {

@@ -220,7 +220,7 @@ fn closures_are_detected_at_the_revisits(out: &std::path::Path, relations: &std:
     assert_eq!(flagged, times("particle_area").len());
 }
 
-/// The per-update measures `emslam map` uses (the incremental expected map of
+/// The per-update measures `emslam map` uses (the streamed expected map of
 /// [`emslam_slam::uncertainty::Measurer`]) equal the dense textbook loop on a real
 /// log: every update of the first part of intel is measured, and every 25th is
 /// checked against [`emslam_core::expected::expected_map_dense`] and the stateless

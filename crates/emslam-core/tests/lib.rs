@@ -1,7 +1,6 @@
 //! Integration tests of emslam-core, mirroring `src/`.
 #![allow(missing_docs)]
 
-mod expected_cache;
 mod grid_sharing;
 mod information;
 mod tile_cache;

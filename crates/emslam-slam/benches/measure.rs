@@ -6,7 +6,9 @@
 //!
 //! Per log it prints the CPU time of the mapping, of the measures and their ratio,
 //! the cost per update, and how it evolves as the map grows (the run cut in fifths:
-//! map area, distinct tiles, indices where the particles disagree, cost per update).
+//! map area and tile indices, the particles' disagreement — distinct tiles and the
+//! cells weighed one by one because tiles differ there —, cost per update and per
+//! million weighed cells).
 //! `--stateless` also times [`measure`] on the same particle sets, right after the
 //! measurer (so on tiles the measurer has just brought into the caches: a lower bound
 //! for whatever the measurer does; today both run the same pass); `--check K` compares
@@ -70,6 +72,7 @@ struct Sample {
     observed_m2: f64,
     distinct_tiles: f64,
     tile_indices: f64,
+    weighed_cells: f64,
 }
 
 struct Options {
@@ -120,6 +123,7 @@ fn run(log_path: &Path, options: &Options) {
             stateless_ms,
             observed_m2: m.em_area_m2,
             distinct_tiles: m.em_distinct_tiles as f64,
+            weighed_cells: m.em_weighed_cells as f64,
             tile_indices: m.joint_map_region_cells as f64 / 4096.0,
         });
         if options.check_every > 0 && samples.len().is_multiple_of(options.check_every) {
@@ -178,20 +182,31 @@ fn run(log_path: &Path, options: &Options) {
             worst_relative.0, worst_relative.1
         );
     }
+    // What the cost follows: per fifth of the run, the map's size (observed area,
+    // tile indices), the particles' disagreement (distinct tiles, cells weighed one
+    // by one) and the cost per update and per million weighed cells.
     println!(
-        "  {:>6} {:>12} {:>10} {:>10} {:>14}",
-        "fifth", "observed m²", "indices", "distinct", "measure ms/upd"
+        "  {:>6} {:>12} {:>10} {:>10} {:>14} {:>14} {:>12}",
+        "fifth",
+        "observed m²",
+        "indices",
+        "distinct",
+        "weighed cells",
+        "measure ms/upd",
+        "ms/M weighed"
     );
     let fifth = updates.div_ceil(5).max(1);
     for (i, part) in samples.chunks(fifth).enumerate() {
         let f = |g: fn(&Sample) -> f64| mean(&part.iter().map(g).collect::<Vec<_>>());
         println!(
-            "  {:>6} {:>12.0} {:>10.0} {:>10.0} {:>14.3}",
+            "  {:>6} {:>12.0} {:>10.0} {:>10.0} {:>14.0} {:>14.3} {:>12.2}",
             i + 1,
             f(|s| s.observed_m2),
             f(|s| s.tile_indices),
             f(|s| s.distinct_tiles),
-            f(|s| s.measure_ms)
+            f(|s| s.weighed_cells),
+            f(|s| s.measure_ms),
+            1e6 * f(|s| s.measure_ms) / f(|s| s.weighed_cells).max(1.0)
         );
     }
 }

@@ -146,6 +146,10 @@ pub struct StepMeasures {
     pub em_area_m2: f64,
     /// Distinct tiles the expected map read.
     pub em_distinct_tiles: usize,
+    /// Expected-map cells weighed one by one because the particles' tiles differ
+    /// there ([`emslam_core::expected::ExpectedMapStats::weighed_cells`]): what the
+    /// expected map's cost follows.
+    pub em_weighed_cells: u64,
     /// Joint path–map entropy, eq. (11): `joint_path_term_nats + joint_map_term_nats`.
     pub joint_entropy_nats: f64,
     /// The path term of eq. (11): equal to [`StepMeasures::path_entropy_nats`], kept
@@ -271,12 +275,12 @@ pub fn measure_particles(
 /// checked once.
 ///
 /// It measures the expected map with the stateless pass
-/// ([`emslam_core::expected::expected_map_summary`]), not with an
-/// [`ExpectedMapCache`](emslam_core::expected::ExpectedMapCache): on real logs every particle weight changes at every step,
-/// so every cell where the particles disagree is weighed again anyway, and the
-/// cache's bookkeeping (a mark read and written in every distinct tile at every
-/// step) cost more than the reads it saved (intel, first 700 updates: 25.7–27.0 %
-/// of the mapping CPU through the cache, 22.2–22.5 % without).
+/// ([`emslam_core::expected::expected_map_summary`]). Keeping block state from one
+/// step to the next was tried and dropped: every particle weight changes at every
+/// step, so every cell where the particles disagree is weighed again anyway, and the
+/// bookkeeping cost more than the reads it saved (intel, first 700 updates: 25.7–27.0 %
+/// of the mapping CPU with the state, 22.2–22.5 % without; fr-clinic, whole log:
+/// 292 % against 260 %).
 ///
 /// # Example
 /// ```
@@ -386,6 +390,7 @@ fn measure_from(
         em_observed_cells: em_info.observed_cells,
         em_area_m2: em_info.observed_area_m2,
         em_distinct_tiles: summary.stats.distinct_tiles_visited,
+        em_weighed_cells: summary.stats.weighed_cells,
         joint_entropy_nats: path.pose_nats + joint_map_term_nats,
         joint_path_term_nats: path.pose_nats,
         joint_map_term_nats,

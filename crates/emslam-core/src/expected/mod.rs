@@ -43,18 +43,16 @@
 //! (on intel 2–7 % of the (distinct tile, 8 × 8 block) pairs change per update), but
 //! every particle weight changes, so every cell where the particles disagree must be
 //! weighed again: about 1.1 million (cell, distinct content) values differ from the
-//! per-cell majority at each intel update, over 137 000 cells. Kept as block state
-//! (contents filed by id, tiles known by mark, the differing cells compiled per
-//! block) that is 5 MB or more read from scattered memory per update, which measured
-//! slower than streaming the 8 MB of distinct tiles front to back (intel, 700
-//! updates: 6.8 ms per update against 4.3 ms).
-//!
-//! [`ExpectedMapCache`] keeps what it learnt of the tiles from one call to the next:
-//! indices nobody wrote since the last step are re-weighed from block state without
-//! reading a tile (see [`incremental`](ExpectedMapCache)); the rest go through the
-//! same kernel as here. It pays for particle sets that mostly stand still; on the
-//! real logs its bookkeeping costs more than it saves, so the filter's measurer
-//! streams instead.
+//! per-cell majority at each intel update, over 137 000 cells; on fr-clinic, where
+//! the particles' lineages stay apart for hundreds of metres, 4.5 to 5 million cells
+//! (90 % of the observed cells early in the log). Kept as block state (contents filed
+//! by id, tiles known by a mark, the differing cells compiled per block) that is 5 MB
+//! or more read from scattered memory per update, which measured slower than
+//! streaming the distinct tiles front to back (intel, 700 updates: 6.8 ms per update
+//! against 4.3 ms; fr-clinic, whole log: 292 % of the mapping CPU against 260 %), so
+//! that state was removed. Grouping cells by the values their tiles hold (equal
+//! values, equal expected cell) would save at most 2 to 5 times the entropies on
+//! fr-clinic and 1.8 times on intel (counted on the particle sets).
 //!
 //! Cells whose entropy is not in the table (where particles disagree) are summed in
 //! one vectorised pass ([`crate::entropy::entropy_sum_bits`], within 10⁻¹⁴ bits per
@@ -66,10 +64,6 @@
 //!
 //! Results are bitwise reproducible whatever the number of rayon threads: each output
 //! tile is computed by one thread, summing its distinct tiles in particle order.
-
-mod incremental;
-
-pub use incremental::ExpectedMapCache;
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -224,6 +218,11 @@ pub struct ExpectedMapStats {
     /// reading its cells (beyond computing the summary once after the tile's last
     /// write).
     pub summarized_tiles: usize,
+    /// Expected-map cells weighed one by one: those of the runs of eight cells (in
+    /// a row) where some particle's tile differs from another's. The other cells
+    /// take their value from one tile, so they are counted by value; the cost of a
+    /// pass follows this count (the disagreement), not the size of the map.
+    pub weighed_cells: u64,
 }
 
 /// The expected map: occupancy probabilities (`f32`) in tiles on the global lattice.
@@ -359,18 +358,53 @@ pub struct ExpectedMapSummary {
 /// non-zero weight, its distinct tiles with their summed weights.
 fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, ExpectedMapStats) {
     let mut references: Vec<(TileIndex, usize, &'a Arc<Tile>)> = Vec::new();
+    let (mut min, mut max) = (
+        TileIndex {
+            x: i32::MAX,
+            y: i32::MAX,
+        },
+        TileIndex {
+            x: i32::MIN,
+            y: i32::MIN,
+        },
+    );
     for (i, grid) in grids.iter().enumerate() {
         if w[i] > 0.0 {
-            references.extend(grid.tiles().map(|(t, tile)| (t, i, tile)));
+            for (t, tile) in grid.tiles() {
+                (min.x, min.y, max.x, max.y) = (
+                    min.x.min(t.x),
+                    min.y.min(t.y),
+                    max.x.max(t.x),
+                    max.y.max(t.y),
+                );
+                references.push((t, i, tile));
+            }
         }
     }
     // Row by row, then by particle: (tile index, particle) is unique, so the order is
     // total and deterministic; the pointer addresses (which vary between runs) never
-    // decide an order. Each grid lists its tiles row by row already, so the list is
-    // one sorted run per particle, which a stable sort merges in O(n log M) rather
-    // than sorting from scratch: this is most of the cost left for a large map that
-    // the particles mostly share.
-    references.sort_by_key(|&(t, i, _)| (t.y, t.x, i));
+    // decide an order. A counting sort over the bounding rectangle of the tiles:
+    // the references are pushed particle by particle, so each index keeps them in
+    // particle order. (A comparison sort of the references was most of the cost
+    // left for a large map that the particles mostly share.)
+    if !references.is_empty() {
+        let width = (max.x - min.x) as usize + 1;
+        let key = |t: TileIndex| (t.y - min.y) as usize * width + (t.x - min.x) as usize;
+        let mut starts = vec![0usize; width * ((max.y - min.y) as usize + 1) + 1];
+        for &(t, _, _) in &references {
+            starts[key(t) + 1] += 1;
+        }
+        for k in 1..starts.len() {
+            starts[k] += starts[k - 1];
+        }
+        let mut sorted = vec![None; references.len()];
+        for &r in &references {
+            let slot = &mut starts[key(r.0)];
+            sorted[*slot] = Some(r);
+            *slot += 1;
+        }
+        references = sorted.into_iter().flatten().collect();
+    }
 
     let mut jobs: Vec<TileJob<'a>> = Vec::new();
     for &(index, particle, tile) in &references {
@@ -397,6 +431,7 @@ fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, E
         tile_references: references.len(),
         cells_visited: (distinct_tiles_visited * TILE_CELLS) as u64,
         summarized_tiles: 0,
+        weighed_cells: 0,
     };
     (jobs, stats)
 }
@@ -429,6 +464,7 @@ fn run_jobs(
             stats.summarized_tiles += 1;
             stats.cells_visited -= TILE_CELLS as u64;
         }
+        stats.weighed_cells += outcome.weighed_cells;
         em.add(&outcome.em);
         particle_information += outcome.particle_information_bits;
         if let Some(tile) = out {
@@ -524,14 +560,9 @@ struct TileOutcome {
     particle_information_bits: f64,
     /// Whether the figures are a tile's remembered ones (no cell was read).
     summarized: bool,
+    /// Cells weighed one by one ([`ExpectedMapStats::weighed_cells`]).
+    weighed_cells: u64,
 }
-
-/// Information of every cell value (`1 − H`, bits; 0 for unknown), index =
-/// `value as u8`.
-static INFORMATION_BITS: LazyLock<[f64; 256]> = LazyLock::new(|| {
-    let h = entropy_table_bits();
-    std::array::from_fn(|v| 1.0 - h[v])
-});
 
 /// Working memory of [`expected_tile`], one per rayon task, reused from tile to tile
 /// so that no tile index pays for allocating and clearing it.
@@ -629,6 +660,7 @@ fn expected_tile(
             },
             particle_information_bits: 0.0,
             summarized: false,
+            weighed_cells: 0,
         };
     };
     // In group order; the weight of a pure chunk below is summed in the same order,
@@ -645,6 +677,7 @@ fn expected_tile(
             em: summary.into(),
             particle_information_bits: weighted_information_bits(groups),
             summarized: true,
+            weighed_cells: 0,
         };
     }
     let particle_information_bits = weighted_information_bits(groups);
@@ -655,6 +688,7 @@ fn expected_tile(
     let mut observed_information = [0.0f64; LANES];
     let mut observed = 0u64;
     let mut unobserved = 0u64;
+    let mut weighed_chunks = 0u64;
     let memo = &mut scratch.memo;
     let pending = &mut scratch.pending;
     pending.clear();
@@ -709,6 +743,7 @@ fn expected_tile(
                 }
                 continue;
             }
+            weighed_chunks += 1;
             let w = weight_on_reference[j];
             let lanes = acc[j * LANES..(j + 1) * LANES].iter();
             for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
@@ -765,6 +800,7 @@ fn expected_tile(
         em,
         particle_information_bits,
         summarized: false,
+        weighed_cells: weighed_chunks * LANES as u64,
     }
 }
 

@@ -14,16 +14,6 @@
 //! that every write goes through [`Tile::set`] or [`Tile::cells_mut`], which forget
 //! the figures.
 //!
-//! For the same reason a tile carries one *block id* per 8 × 8 block of cells
-//! ([`BLOCKS`] of them): a number an incremental reader
-//! ([`crate::expected::ExpectedMapCache`]) stores to say "I have seen this block's
-//! cells, and filed them under this id". Every write of a cell marks its block's id
-//! [`DIRTY`] (the id is kept, as a hint of what the block was written from), and a
-//! copy made on write keeps the ids of the blocks it copied, which hold the same
-//! cells. So a reader that finds one of its own ids, clean, in a block knows the cells
-//! without reading them, whoever holds the tile now: that is what lets the expected
-//! map follow the few blocks a filter step really changes.
-//!
 //! A store may be charged to a [`MemoryBudget`] ([`TileStore::with_budget`]): each
 //! tile it allocates or copies, and its slot array, count against the budget, and
 //! once the budget is spent the writes that would need more are dropped (see
@@ -88,21 +78,6 @@ impl TileIndex {
     }
 }
 
-/// log2 of the side of a block of cells ([`Tile::block_id`]).
-pub const BLOCK_SHIFT: u32 = 3;
-/// Side of a block, cells.
-pub const BLOCK_SIDE: usize = 1 << BLOCK_SHIFT;
-/// Cells in one block.
-pub const BLOCK_CELLS: usize = BLOCK_SIDE * BLOCK_SIDE;
-/// Blocks per tile side.
-pub const BLOCKS_PER_SIDE: usize = TILE_SIDE as usize / BLOCK_SIDE;
-/// Blocks in one tile (64: one bit each in a `u64`).
-pub const BLOCKS: usize = BLOCKS_PER_SIDE * BLOCKS_PER_SIDE;
-
-/// The bit of a block id that says the block was written since the id was stored
-/// ([`Tile::block_id`]); the other bits still name what it held before.
-pub const DIRTY: u64 = 1 << 63;
-
 /// Bits of information one unit of [`Tile::information_bits`]'s integer sum is
 /// worth: 2⁻⁴⁸, so that a tile's 4096 cells sum below 2⁶⁰.
 const INFORMATION_UNIT_BITS: f64 = 1.0 / (1u64 << 48) as f64;
@@ -116,24 +91,6 @@ static INFORMATION_FIXED: LazyLock<[u64; 256]> = LazyLock::new(|| {
     let h = crate::information::entropy_table_bits();
     std::array::from_fn(|v| ((1.0 - h[v]) / INFORMATION_UNIT_BITS).round() as u64)
 });
-
-/// The block (row-major, [`BLOCKS_PER_SIDE`] a row) holding the cell at `offset`.
-#[inline]
-pub fn block_of(offset: usize) -> usize {
-    let (row, column) = (offset >> TILE_SHIFT, offset & TILE_MASK as usize);
-    ((row >> BLOCK_SHIFT) * BLOCKS_PER_SIDE) | (column >> BLOCK_SHIFT)
-}
-
-/// The cell offsets (row-major in the tile) of block `block`'s cells, row by row.
-#[inline]
-pub fn block_offsets(block: usize) -> impl Iterator<Item = usize> {
-    let first = (block / BLOCKS_PER_SIDE) * BLOCK_SIDE * TILE_SIDE as usize
-        + (block % BLOCKS_PER_SIDE) * BLOCK_SIDE;
-    (0..BLOCK_SIDE).flat_map(move |r| {
-        let start = first + r * TILE_SIDE as usize;
-        start..start + BLOCK_SIDE
-    })
-}
 
 /// The information figures of one tile's cells on their own, as
 /// [`crate::information`] defines them (the same numbers, bit for bit, as
@@ -149,21 +106,13 @@ pub struct TileSummary {
 }
 
 /// A square block of `TILE_SIDE × TILE_SIDE` cells, row-major, with its
-/// [`TileSummary`] once computed and its block ids.
+/// [`TileSummary`] once computed.
 pub struct Tile {
     cells: [LogOdds; TILE_CELLS],
     /// Valid for the current `cells`: emptied by every write ([`Tile::set`],
     /// [`Tile::cells_mut`]). A clone made by `Arc::make_mut` copies it, which is
     /// right until the clone's first write, and that write empties it.
     summary: OnceLock<TileSummary>,
-    /// Per block, 0 or the id a reader filed the block's cells under, with [`DIRTY`]
-    /// set by every write of a cell of the block since. Atomic so that a reader
-    /// holding the tile shared (`&Tile`) can store ids; writers hold `&mut Tile` and
-    /// pay nothing.
-    block_ids: [AtomicU64; BLOCKS],
-    /// The same for the tile as a whole: 0 or an id a reader stored, [`DIRTY`]
-    /// once any cell was written since.
-    mark: AtomicU64,
     /// `Σ (1 − H)` over the cells in units of 2⁻⁴⁸ bits ([`INFORMATION_FIXED`]), or
     /// [`UNKNOWN_INFORMATION`] until first asked for. Kept by every [`Tile::set`]
     /// (an integer sum is exact, so it does not depend on the order of the writes);
@@ -176,8 +125,8 @@ pub struct Tile {
 }
 
 impl Clone for Tile {
-    /// A copy holds the same cells, so it keeps the summary and the block ids; it
-    /// is a new allocation, so it is charged to the budget too.
+    /// A copy holds the same cells, so it keeps the summary and the information
+    /// sum; it is a new allocation, so it is charged to the budget too.
     fn clone(&self) -> Self {
         self.copy_charged(self.charge.clone())
     }
@@ -194,22 +143,16 @@ impl Tile {
         Tile {
             cells,
             summary: OnceLock::new(),
-            block_ids: std::array::from_fn(|_| AtomicU64::new(0)),
-            mark: AtomicU64::new(0),
             information: AtomicU64::new(UNKNOWN_INFORMATION),
             charge: None,
         }
     }
 
-    /// A copy of this tile's cells, summary and block ids, holding `charge`.
+    /// A copy of this tile's cells, summary and information sum, holding `charge`.
     fn copy_charged(&self, charge: Option<Charge>) -> Tile {
         Tile {
             cells: self.cells,
             summary: self.summary.clone(),
-            block_ids: std::array::from_fn(|b| {
-                AtomicU64::new(self.block_ids[b].load(Ordering::Relaxed))
-            }),
-            mark: AtomicU64::new(self.mark.load(Ordering::Relaxed)),
             information: AtomicU64::new(self.information.load(Ordering::Relaxed)),
             charge,
         }
@@ -221,13 +164,11 @@ impl Tile {
         &self.cells
     }
 
-    /// Writes one cell (`offset` row-major), forgetting the tile's [`TileSummary`] and
-    /// marking the cell's block [`DIRTY`].
+    /// Writes one cell (`offset` row-major), forgetting the tile's [`TileSummary`]
+    /// and keeping its information sum.
     #[inline]
     pub fn set(&mut self, offset: usize, value: LogOdds) {
         self.summary.take();
-        *self.block_ids[block_of(offset)].get_mut() |= DIRTY;
-        *self.mark.get_mut() |= DIRTY;
         let information = self.information.get_mut();
         if *information != UNKNOWN_INFORMATION {
             let fixed = &*INFORMATION_FIXED;
@@ -238,16 +179,11 @@ impl Tile {
         self.cells[offset] = value;
     }
 
-    /// The cells for writing. Forgets the tile's [`TileSummary`] and marks every
-    /// block [`DIRTY`], since any cell may change; [`Tile::set`] marks only the
-    /// block of the cell it writes.
+    /// The cells for writing. Forgets the tile's [`TileSummary`] and its
+    /// information sum, since any cell may change ([`Tile::set`] keeps the sum).
     #[inline]
     pub fn cells_mut(&mut self) -> &mut [LogOdds; TILE_CELLS] {
         self.summary.take();
-        for id in &mut self.block_ids {
-            *id.get_mut() |= DIRTY;
-        }
-        *self.mark.get_mut() |= DIRTY;
         *self.information.get_mut() = UNKNOWN_INFORMATION;
         &mut self.cells
     }
@@ -268,22 +204,6 @@ impl Tile {
         fixed as f64 * INFORMATION_UNIT_BITS
     }
 
-    /// The id a reader filed block `block`'s cells under (0 if none), with [`DIRTY`]
-    /// set if a cell of the block was written since (see the module docs).
-    #[inline]
-    pub fn block_id(&self, block: usize) -> u64 {
-        self.block_ids[block].load(Ordering::Relaxed)
-    }
-
-    /// Files block `block`'s current cells under `id`, which must not have the
-    /// [`DIRTY`] bit (see the module docs). Only a reader that has just read those
-    /// cells, or knows them by an id of its own, may call this; ids must never be
-    /// reused for other cells.
-    #[inline]
-    pub fn set_block_id(&self, block: usize, id: u64) {
-        self.block_ids[block].store(id, Ordering::Relaxed);
-    }
-
     /// The tile's information figures, computed on the first call after a write
     /// (one pass over the cells) and remembered until the next write. Safe to call
     /// from several threads at once: one computes, the others wait for it.
@@ -291,21 +211,6 @@ impl Tile {
     pub fn summary(&self) -> &TileSummary {
         self.summary
             .get_or_init(|| crate::information::summarize_cells(&self.cells))
-    }
-
-    /// The id a reader stored for the whole tile ([`Tile::set_mark`]), with [`DIRTY`]
-    /// set if any cell was written since; 0 if none.
-    #[inline]
-    pub fn mark(&self) -> u64 {
-        self.mark.load(Ordering::Relaxed)
-    }
-
-    /// Stores `id` (without the [`DIRTY`] bit) for the whole tile: a reader's way of
-    /// asking, at its next look, "was any cell written since?" (the mark then has
-    /// [`DIRTY`]). The same rules as [`Tile::set_block_id`].
-    #[inline]
-    pub fn set_mark(&self, id: u64) {
-        self.mark.store(id, Ordering::Relaxed);
     }
 
     /// Whether the [`TileSummary`] is currently remembered (for tests of the

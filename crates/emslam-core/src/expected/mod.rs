@@ -33,11 +33,14 @@
 //! comparison of every distinct tile with the first one and a look-up per cell of the
 //! chunks where they differ, so it follows how many tiles the particles disagree on.
 //! On real logs that is most of it: between resamplings the tiles near the robot are
-//! held through 10 to 20 distinct tiles each (intel: about 1 900 distinct tiles over
-//! 115 indices, almost none shared by all; fr-clinic late in the log: 8 000 to 15 000
-//! distinct tiles, while the 3 000 to 5 000 indices the robot has left behind are
-//! shared by all and cost next to nothing). The tiles are walked row by row across
-//! the distinct tiles, so one row's accumulators stay in the first-level cache.
+//! held through 10 to 20 distinct tiles each (intel: 1 500 to 1 900 distinct tiles
+//! over 85 to 130 indices, almost none shared by all; fr-clinic: 11 000 to 22 000
+//! distinct tiles over 750 to 5 800 indices, because its particles' lineages stay
+//! apart for hundreds of metres; an index every particle shares costs next to
+//! nothing). [`ExpectedMapStats::weighed_cells`] counts the cells that cost. The
+//! tiles are walked row by row across the distinct tiles, so one row's accumulators
+//! stay in the first-level cache (band by band, or tile by tile, measured 15 % and
+//! 17 % more CPU on intel).
 //!
 //! Why it streams rather than keeping state between steps: a step *writes* little
 //! (on intel 2–7 % of the (distinct tile, 8 × 8 block) pairs change per update), but
@@ -358,53 +361,18 @@ pub struct ExpectedMapSummary {
 /// non-zero weight, its distinct tiles with their summed weights.
 fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, ExpectedMapStats) {
     let mut references: Vec<(TileIndex, usize, &'a Arc<Tile>)> = Vec::new();
-    let (mut min, mut max) = (
-        TileIndex {
-            x: i32::MAX,
-            y: i32::MAX,
-        },
-        TileIndex {
-            x: i32::MIN,
-            y: i32::MIN,
-        },
-    );
     for (i, grid) in grids.iter().enumerate() {
         if w[i] > 0.0 {
-            for (t, tile) in grid.tiles() {
-                (min.x, min.y, max.x, max.y) = (
-                    min.x.min(t.x),
-                    min.y.min(t.y),
-                    max.x.max(t.x),
-                    max.y.max(t.y),
-                );
-                references.push((t, i, tile));
-            }
+            references.extend(grid.tiles().map(|(t, tile)| (t, i, tile)));
         }
     }
     // Row by row, then by particle: (tile index, particle) is unique, so the order is
     // total and deterministic; the pointer addresses (which vary between runs) never
-    // decide an order. A counting sort over the bounding rectangle of the tiles:
-    // the references are pushed particle by particle, so each index keeps them in
-    // particle order. (A comparison sort of the references was most of the cost
-    // left for a large map that the particles mostly share.)
-    if !references.is_empty() {
-        let width = (max.x - min.x) as usize + 1;
-        let key = |t: TileIndex| (t.y - min.y) as usize * width + (t.x - min.x) as usize;
-        let mut starts = vec![0usize; width * ((max.y - min.y) as usize + 1) + 1];
-        for &(t, _, _) in &references {
-            starts[key(t) + 1] += 1;
-        }
-        for k in 1..starts.len() {
-            starts[k] += starts[k - 1];
-        }
-        let mut sorted = vec![None; references.len()];
-        for &r in &references {
-            let slot = &mut starts[key(r.0)];
-            sorted[*slot] = Some(r);
-            *slot += 1;
-        }
-        references = sorted.into_iter().flatten().collect();
-    }
+    // decide an order. Each grid lists its tiles row by row already, so the list is
+    // one sorted run per particle, which a stable sort merges in O(n log M) rather
+    // than sorting from scratch (a counting sort over the tiles' rectangle measured
+    // no faster on fr-clinic).
+    references.sort_by_key(|&(t, i, _)| (t.y, t.x, i));
 
     let mut jobs: Vec<TileJob<'a>> = Vec::new();
     for &(index, particle, tile) in &references {
@@ -963,6 +931,29 @@ mod tests {
         for (c, p) in em.cells() {
             assert!((p - dense.p(c)).abs() < 1e-6, "{c:?}");
         }
+    }
+
+    #[test]
+    fn weighed_cells_are_the_chunks_where_tiles_differ() {
+        let mut base = OccupancyGrid::new(0.05);
+        for x in 0..64 {
+            base.set_log_odds(CellIndex { x, y: 0 }, -40);
+        }
+        let shared = [base.clone(), base.clone()];
+        let refs: Vec<&OccupancyGrid> = shared.iter().collect();
+        let s = expected_map_summary(&refs, &[1.0, 2.0]).unwrap();
+        assert_eq!(s.stats.weighed_cells, 0);
+        // One cell rewritten in one chunk, three in another chunk of another row:
+        // two runs of eight cells are weighed, whatever the number of cells in each.
+        let mut other = base.clone();
+        other.set_log_odds(CellIndex { x: 3, y: 0 }, 60);
+        for x in 17..20 {
+            other.set_log_odds(CellIndex { x, y: 5 }, 60);
+        }
+        let grids = [base, other];
+        let refs: Vec<&OccupancyGrid> = grids.iter().collect();
+        let s = expected_map_summary(&refs, &[1.0, 2.0]).unwrap();
+        assert_eq!(s.stats.weighed_cells, 16);
     }
 
     #[test]

@@ -48,8 +48,9 @@
 //! weighed again: about 1.1 million (cell, distinct content) values differ from the
 //! per-cell majority at each intel update, over 137 000 cells; on fr-clinic, where
 //! the particles' lineages stay apart for hundreds of metres, 4.5 to 5 million cells
-//! (90 % of the observed cells early in the log). Kept as block state (contents filed
-//! by id, tiles known by a mark, the differing cells compiled per block) that is 5 MB
+//! (90 % of the cells of the allocated tiles at update 700). Kept as block state
+//! (contents filed by id, tiles known by a mark, the differing cells compiled per
+//! block) that is 5 MB
 //! or more read from scattered memory per update, which measured slower than
 //! streaming the distinct tiles front to back (intel, 700 updates: 6.8 ms per update
 //! against 4.3 ms; fr-clinic, whole log: 292 % of the mapping CPU against 260 %), so

@@ -107,10 +107,10 @@ pub fn binary_entropy_bits_bounded(p: f64) -> f64 {
 }
 
 /// `Σ H(p)` over `ps`, bits, within `ps.len() · `[`ENTROPY_ERROR_BOUND_BITS`].
-/// Eight independent lanes, combined in pairs in a fixed order: the result depends only on `ps`,
-/// not on the instructions the processor offers (the loop is compiled for the
-/// widest vector unit found at run time, through `pulp`, and every operation in it is
-/// an exactly rounded IEEE operation whatever the width).
+/// Eight independent lanes, combined in pairs in a fixed order: the result depends
+/// only on `ps`, not on the instructions the processor offers (the loop is compiled
+/// for the widest vector unit found at run time, through `pulp`, and every operation
+/// in it is an exactly rounded IEEE operation whatever the width).
 ///
 /// # Example
 /// ```

@@ -50,13 +50,13 @@
 //! the particles' lineages stay apart for hundreds of metres, 4.5 to 5 million cells
 //! (90 % of the cells of the allocated tiles at update 700). Kept as block state
 //! (contents filed by id, tiles known by a mark, the differing cells compiled per
-//! block) that is 5 MB
-//! or more read from scattered memory per update, which measured slower than
-//! streaming the distinct tiles front to back (intel, 700 updates: 6.8 ms per update
-//! against 4.3 ms; fr-clinic, whole log: 292 % of the mapping CPU against 260 %), so
-//! that state was removed. Grouping cells by the values their tiles hold (equal
-//! values, equal expected cell) would save at most 2 to 5 times the entropies on
-//! fr-clinic and 1.8 times on intel (counted on the particle sets).
+//! block) that is 5 MB or more read from scattered memory per update, which
+//! measured slower than streaming the distinct tiles front to back (intel, 700
+//! updates: 6.8 ms per update against 4.3 ms; fr-clinic, whole log: 292 % of the
+//! mapping CPU against 260 %), so that state was removed. Grouping cells by the
+//! values their tiles hold (equal values, equal expected cell) would save at most 2
+//! to 5 times the entropies on fr-clinic and 1.8 times on intel (counted on the
+//! particle sets).
 //!
 //! Cells whose entropy is not in the table (where particles disagree) are summed in
 //! one vectorised pass ([`crate::entropy::entropy_sum_bits`], within 10⁻¹⁴ bits per

@@ -12,6 +12,7 @@ use serde_json::json;
 
 use emslam_core::Pose2;
 use emslam_core::cancel::Cancel;
+use emslam_experiments::outputs;
 use emslam_io::carmen::{LaserLog, ReadOptions, read_log};
 use emslam_io::mapimage;
 use emslam_io::trajectory::{Stamped, write_trajectory};
@@ -267,22 +268,12 @@ fn write_outputs(
     trajectory: &[Pose2],
     grid: &emslam_core::OccupancyGrid,
 ) -> anyhow::Result<()> {
-    let frame = mapimage::grid_frame(grid, 10).context("the best particle's map is empty")?;
     let path: Vec<[f64; 2]> = trajectory.iter().map(|p| [p.x, p.y]).collect();
     let lines = [mapimage::Polyline {
         points_in_world: &path,
         color: [220, 30, 30],
     }];
-    let picture = mapimage::Picture {
-        lines: &lines,
-        ..mapimage::Picture::default()
-    };
-    mapimage::write_grid_files(out, "map", grid, &frame, &picture).with_context(|| {
-        format!(
-            "cannot write map.pgm / map.yaml / map.png in {}",
-            out.display()
-        )
-    })?;
+    outputs::write_map_files(out, grid, &lines, "the best particle's map")?;
     let stamped: Vec<Stamped> = log
         .lasers
         .iter()

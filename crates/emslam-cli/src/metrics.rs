@@ -19,7 +19,7 @@ use std::time::Instant;
 use anyhow::Context;
 use serde_json::json;
 
-use emslam_experiments::uncertainty_plot;
+use emslam_experiments::{outputs, uncertainty_plot};
 use emslam_io::carmen::LaserReading;
 use emslam_io::mapimage;
 use emslam_slam::detect::{ClosureFlags, DetectorsConfig, LoopClosureDetectors};
@@ -197,23 +197,7 @@ impl MetricsRecorder {
             .into_iter()
             .fold(f64::INFINITY, f64::min);
         let last = measure(filter, &self.config).context("cannot measure the final particles")?;
-        let grids: Vec<&emslam_core::OccupancyGrid> =
-            filter.particles().iter().map(|p| &p.grid).collect();
-        mapimage::write_expected_map_files(
-            &self.out,
-            "expected_map",
-            &grids,
-            &filter.weights(),
-            MARGIN_CELLS,
-            &mapimage::Picture::default(),
-        )
-        .with_context(|| {
-            format!(
-                "cannot write expected_map.pgm / .yaml / .png in {}",
-                self.out.display()
-            )
-        })?
-        .context("the expected map is empty")?;
+        outputs::write_expected_map_files(&self.out, filter)?;
         if self.enabled() {
             self.write_csv()?;
             self.write_plot()?;

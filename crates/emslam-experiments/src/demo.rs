@@ -269,23 +269,7 @@ pub fn run(
     let traj = out.join("trajectory.txt");
     emslam_io::write_atomically(&traj, |w| write_trajectory(w, &estimate))
         .with_context(|| format!("cannot write {}", traj.display()))?;
-    let grids: Vec<&emslam_core::OccupancyGrid> =
-        filter.particles().iter().map(|p| &p.grid).collect();
-    mapimage::write_expected_map_files(
-        out,
-        "expected_map",
-        &grids,
-        &filter.weights(),
-        MARGIN_CELLS,
-        &mapimage::Picture::default(),
-    )
-    .with_context(|| {
-        format!(
-            "cannot write expected_map.pgm / .yaml / .png in {}",
-            out.display()
-        )
-    })?
-    .context("the expected map is empty")?;
+    crate::outputs::write_expected_map_files(out, filter)?;
     let map = score_with(
         &image,
         &world,

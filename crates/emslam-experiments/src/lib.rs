@@ -31,6 +31,7 @@ pub mod evaluation;
 pub mod explore;
 pub mod figure;
 pub mod mapscore;
+pub mod outputs;
 pub mod simulation;
 pub mod uncertainty_plot;
 

@@ -237,18 +237,7 @@ pub fn write_maps(
             color: [220, 30, 30],
         },
     ];
-    let frame = mapimage::grid_frame(grid, 10).context("the map is empty")?;
-    let picture = mapimage::Picture {
-        lines: &lines,
-        ..mapimage::Picture::default()
-    };
-    mapimage::write_grid_files(out, "map", grid, &frame, &picture).with_context(|| {
-        format!(
-            "cannot write map.pgm / map.yaml / map.png in {}",
-            out.display()
-        )
-    })?;
-    Ok(())
+    crate::outputs::write_map_files(out, grid, &lines, "the map")
 }
 
 /// The true robot pose at every scan.

@@ -23,16 +23,20 @@
 //!
 //! `cargo bench -p emslam-slam --bench measure -- [LOG ...] [--updates N] [--stateless]
 //! [--check K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
-//! else `../shared/data` from the repository root). Without the data it prints why and
-//! exits.
+//! else `../shared/data` from the repository root), and a missing log is reported and
+//! skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in scenario of the simulator
+//! instead (`loop`, `rooms`, `branches`; the path driven LAPS times), which needs no
+//! data: in `sim:loop:2` the second lap adds no area, so it shows what the cost does
+//! while the map stops growing.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use emslam_core::OccupancyGrid;
 use emslam_core::expected::expected_map_dense;
 use emslam_core::information::EntropyRegion;
+use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 use emslam_io::carmen::{ReadOptions, read_log};
+use emslam_sim::{Scenario, simulate};
 use emslam_slam::uncertainty::{Measurer, UncertaintyConfig, measure};
 use emslam_slam::{MappingSession, RbpfConfig};
 
@@ -81,12 +85,48 @@ struct Options {
     check_every: usize,
 }
 
-fn run(log_path: &Path, options: &Options) {
+/// One laser reading to map: odometry, where the laser sits, the scan.
+struct Reading {
+    odom_from_robot: Pose2,
+    robot_from_laser: Pose2,
+    scan: LaserScan,
+}
+
+/// The readings of a CARMEN log, in file order.
+fn log_readings(path: &Path) -> Vec<Reading> {
     let read = ReadOptions {
         keep_file_order: true,
         ..ReadOptions::default()
     };
-    let log = read_log(log_path, &read).expect("a readable CARMEN log");
+    let log = read_log(path, &read).expect("a readable CARMEN log");
+    log.lasers
+        .into_iter()
+        .map(|l| Reading {
+            odom_from_robot: l.odom_from_robot,
+            robot_from_laser: l.robot_from_laser,
+            scan: l.scan,
+        })
+        .collect()
+}
+
+/// The readings of a built-in scenario of the simulator, driven `laps` times round
+/// its path (the time cap grows with it).
+fn simulated_readings(name: &str, laps: u32) -> Vec<Reading> {
+    let mut scenario = Scenario::builtin(name).expect("a built-in scenario");
+    scenario.path.laps = laps;
+    scenario.duration_s *= f64::from(laps);
+    let run = simulate(&scenario).expect("a valid scenario");
+    run.steps
+        .into_iter()
+        .map(|s| Reading {
+            odom_from_robot: s.odom_from_robot,
+            robot_from_laser: s.robot_from_laser,
+            scan: s.scan,
+        })
+        .collect()
+}
+
+fn run(name: &str, readings: &[Reading], options: &Options) {
     let config = UncertaintyConfig::default();
     let mut session = MappingSession::new(RbpfConfig::default()).expect("default configuration");
     let mut measurer = Measurer::new(config).expect("default configuration");
@@ -96,7 +136,7 @@ fn run(log_path: &Path, options: &Options) {
     let mut samples: Vec<Sample> = Vec::new();
     let mut worst_relative = (0.0f64, 0.0f64);
     let mut checks = 0;
-    for laser in &log.lasers {
+    for laser in readings {
         let c = process_cpu_ns();
         let report = session.process(laser.odom_from_robot, laser.robot_from_laser, &laser.scan);
         mapping_ns += process_cpu_ns() - c;
@@ -146,10 +186,6 @@ fn run(log_path: &Path, options: &Options) {
     }
     let (mapping_s, measures_s) = (mapping_ns as f64 * 1e-9, measure_ns as f64 * 1e-9);
     let updates = samples.len();
-    let name = log_path.file_name().map_or_else(
-        || log_path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
     println!(
         "{name}: {updates} updates, {} particles, {} threads, {:.1} s wall",
         session.filter().particles().len(),
@@ -243,8 +279,22 @@ fn main() {
         logs.push(data_dir().join("intel/intel.clf.bz2"));
     }
     for log in &logs {
-        if log.exists() {
-            run(log, &options);
+        // `sim:NAME` or `sim:NAME:LAPS`: a built-in scenario of the simulator.
+        if let Some(spec) = log.to_str().and_then(|l| l.strip_prefix("sim:")) {
+            let (name, laps) = spec.split_once(':').unwrap_or((spec, "1"));
+            let laps: u32 = laps.parse().expect("sim:NAME:LAPS takes a number of laps");
+            let readings = simulated_readings(name, laps);
+            run(
+                &format!("simulated {name}, {laps} laps"),
+                &readings,
+                &options,
+            );
+        } else if log.exists() {
+            let name = log.file_name().map_or_else(
+                || log.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            run(&name, &log_readings(log), &options);
         } else {
             println!("skipped: no log at {}", log.display());
         }

@@ -17,9 +17,9 @@
 use crate::Pose2;
 use crate::scan::LaserScan;
 
-use super::cells::{LOG_ODDS_QUANTUM, LogOdds};
+use super::cells::{LOG_ODDS_QUANTUM, LogOdds, add_clamped};
 use super::raycast::trace_line;
-use super::tiles::CellIndex;
+use super::tiles::{CellIndex, TILE_SIDE};
 use super::{CellRect, OccupancyGrid};
 
 /// Parameters of the discrete inverse sensor model, in log-odds quanta.
@@ -156,10 +156,27 @@ impl OccupancyGrid {
             ends.push(BeamEnd { cell, hit });
         }
         self.reserve(rect);
+        // The cells of a ray go to the tiles in runs (a ray never comes back to a
+        // tile it left: it is monotone in x and y), written in the ray's order.
+        let free = |v| add_clamped(v, model.free_delta, model.clamp);
+        let mut run: Vec<u16> = Vec::with_capacity(TILE_SIDE as usize * 2);
         for end in &ends {
+            let mut run_tile = None;
             trace_line(origin, end.cell, |c| {
-                self.update_reserved(c, model.free_delta, model.clamp)
+                let (t, o) = c.split();
+                if run_tile != Some(t) {
+                    if let Some(previous) = run_tile {
+                        self.tiles.write_run(previous, &run, free);
+                    }
+                    run.clear();
+                    run_tile = Some(t);
+                }
+                run.push(o as u16);
             });
+            if let Some(last) = run_tile {
+                self.tiles.write_run(last, &run, free);
+                run.clear();
+            }
             if !end.hit {
                 self.update_reserved(end.cell, model.free_delta, model.clamp);
             }

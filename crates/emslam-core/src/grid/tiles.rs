@@ -436,6 +436,49 @@ impl TileStore {
         }
     }
 
+    /// Writes `value(old)` into the cells `offsets` of tile `t`, one after the other:
+    /// the same as a [`TileStore::write`] per cell, in order, but the tile is looked
+    /// up (and copied, if shared) once for the run rather than once per cell. A ray
+    /// crosses a tile in a run of up to a hundred cells, and each separate write
+    /// re-reads the slot and the tile's reference count, which sit on other cache
+    /// lines than the cell. As with `write`, a run that changes no cell of an
+    /// allocated tile leaves it alone (no copy), and a tile that was never allocated
+    /// is allocated. The slot rectangle must cover `t` ([`TileStore::reserve`]).
+    #[inline]
+    pub fn write_run(&mut self, t: TileIndex, offsets: &[u16], value: impl Fn(LogOdds) -> LogOdds) {
+        let first_change = match self.get(t) {
+            Some(tile) => {
+                let cells = tile.cells();
+                match offsets.iter().position(|&o| {
+                    let old = cells[o as usize];
+                    value(old) != old
+                }) {
+                    Some(i) => i,
+                    None => return,
+                }
+            }
+            None => 0,
+        };
+        match self.get_mut(t) {
+            Some(tile) => {
+                for &o in &offsets[first_change..] {
+                    let o = o as usize;
+                    let new = value(tile.cells[o]);
+                    if new != tile.cells[o] {
+                        tile.set(o, new);
+                    }
+                }
+            }
+            // The budget refused the tile: cell by cell, as `write` would (memory
+            // freed meanwhile by another store lets a later cell through).
+            None => {
+                for &o in &offsets[first_change..] {
+                    self.write(t.cell(usize::from(o)), &value);
+                }
+            }
+        }
+    }
+
     /// Every allocated tile with its index, in row-major slot order.
     pub fn iter(&self) -> impl Iterator<Item = (TileIndex, &Arc<Tile>)> + '_ {
         self.slots.iter().enumerate().filter_map(move |(s, t)| {
@@ -538,6 +581,46 @@ mod tests {
         assert!(Arc::ptr_eq(a.get(t0).unwrap(), b.get(t0).unwrap()));
         assert!(!Arc::ptr_eq(a.get(t1).unwrap(), b.get(t1).unwrap()));
         assert_eq!(a.get(t1).unwrap().cells()[0], 1);
+    }
+
+    proptest::proptest! {
+        /// A run written at once leaves every store as the same writes one cell at
+        /// a time do: same cells and information sums, a shared tile copied only if
+        /// the run changes one of its cells, a never-allocated tile allocated.
+        #[test]
+        fn a_run_is_its_cells_written_in_turn(
+            base in proptest::collection::vec((0..TILE_CELLS, -100..100i8), 0..200),
+            run in proptest::collection::vec(0..TILE_CELLS as u16, 0..100),
+            delta in -20..20i16,
+            allocated in proptest::bool::ANY,
+        ) {
+            let t = TileIndex { x: -1, y: 2 };
+            let mut shared = TileStore::default();
+            shared.reserve(t, t);
+            if allocated {
+                let tile = shared.get_mut(t).unwrap();
+                for &(o, v) in &base {
+                    tile.set(o, v);
+                }
+            }
+            let update = |v: LogOdds| crate::grid::cells::add_clamped(v, delta, 100);
+            let (mut by_cell, mut by_run) = (shared.clone(), shared.clone());
+            for &o in &run {
+                by_cell.write(t.cell(usize::from(o)), update);
+            }
+            by_run.write_run(t, &run, update);
+            let (a, b) = (by_cell.get(t), by_run.get(t));
+            proptest::prop_assert_eq!(a.map(|t| *t.cells()), b.map(|t| *t.cells()));
+            proptest::prop_assert_eq!(
+                a.map(|t| t.information_bits().to_bits()),
+                b.map(|t| t.information_bits().to_bits())
+            );
+            let copied = |s: &TileStore| match (s.get(t), shared.get(t)) {
+                (Some(x), Some(y)) => !Arc::ptr_eq(x, y),
+                (x, y) => x.is_some() != y.is_some(),
+            };
+            proptest::prop_assert_eq!(copied(&by_cell), copied(&by_run));
+        }
     }
 
     #[test]

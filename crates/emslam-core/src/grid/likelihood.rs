@@ -87,7 +87,42 @@ impl OccupancyGrid {
         // wall, most of a wide window is never read).
         let rows = std::iter::once(0).chain((1..=w).flat_map(|k| [-k, k]));
         let row_is_useful = |dy: i32, best: f64| (dy as f64 - oy).powi(2) < best;
-        if t0 == t1 {
+        let (p0, q0) = CellIndex {
+            x: f.x - w,
+            y: f.y - w,
+        }
+        .split();
+        let (p1, _) = CellIndex {
+            x: f.x + w,
+            y: f.y + w,
+        }
+        .split();
+        if t0 == t1 && p0 == t0 && p1 == t0 && w <= 5 {
+            // Both windows, the end point's and the probe's, sit in one tile (the
+            // common case): index it directly.
+            let tile = self.tiles.get(t0)?;
+            let cells = tile.cells();
+            let mut order = [0i32; 11];
+            for k in 1..=w {
+                order[(2 * k - 1) as usize] = -k;
+                order[(2 * k) as usize] = k;
+            }
+            for &dy in &order[..(2 * w + 1) as usize] {
+                if !row_is_useful(dy, best) {
+                    continue;
+                }
+                let row = o0 + ((dy + w) << TILE_SHIFT) as usize;
+                let probe_row = q0 + ((dy + w) << TILE_SHIFT) as usize;
+                for dx in -w..=w {
+                    let k = (dx + w) as usize;
+                    if cells[row + k] >= query.occupied_at && cells[probe_row + k] <= query.free_at
+                    {
+                        let d2 = (dx as f64 - ox).powi(2) + (dy as f64 - oy).powi(2);
+                        best = best.min(d2);
+                    }
+                }
+            }
+        } else if t0 == t1 {
             // The whole window sits in one tile (the common case): index it directly.
             let tile = self.tiles.get(t0)?;
             let cells = tile.cells();
@@ -165,11 +200,12 @@ mod tests {
 
     proptest::proptest! {
         /// The row-skipping search finds exactly the minimum of a full scan of
-        /// the window, on random grids, end points and windows (tile edges included).
+        /// the window, on random grids, end points and windows (tile edges included,
+        /// and windows with their probe cells inside one tile).
         #[test]
         fn equals_the_brute_force_minimum(
-            cells in proptest::collection::vec(((58..70i32, -6..6i32), -60..60i8), 0..120),
-            end in (5.8f64..7.0, -0.6f64..0.6),
+            cells in proptest::collection::vec(((58..70i32, -6..12i32), -60..60i8), 0..180),
+            end in (5.8f64..7.0, -0.6f64..1.2),
             angle in 0.0f64..std::f64::consts::TAU,
             window in 0..4i32,
         ) {

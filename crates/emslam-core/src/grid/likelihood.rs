@@ -102,12 +102,9 @@ impl OccupancyGrid {
             // common case): index it directly.
             let tile = self.tiles.get(t0)?;
             let cells = tile.cells();
-            let mut order = [0i32; 11];
-            for k in 1..=w {
-                order[(2 * k - 1) as usize] = -k;
-                order[(2 * k) as usize] = k;
-            }
-            for &dy in &order[..(2 * w + 1) as usize] {
+            const ROWS_OUTWARDS: [i32; 11] = [0, -1, 1, -2, 2, -3, 3, -4, 4, -5, 5];
+            let side = (2 * w + 1) as usize;
+            for &dy in &ROWS_OUTWARDS[..side] {
                 if !row_is_useful(dy, best) {
                     continue;
                 }

@@ -110,6 +110,22 @@ impl OccupancyGrid {
                 }
                 let row = o0 + ((dy + w) << TILE_SHIFT) as usize;
                 let probe_row = q0 + ((dy + w) << TILE_SHIFT) as usize;
+                if w == 1 {
+                    // The default window, unrolled: one bounds check per row.
+                    let (Some(window_row), Some(probe_cells)) =
+                        (cells.get(row..row + 3), cells.get(probe_row..probe_row + 3))
+                    else {
+                        continue;
+                    };
+                    for k in 0..3 {
+                        if window_row[k] >= query.occupied_at && probe_cells[k] <= query.free_at {
+                            let dx = k as i32 - 1;
+                            let d2 = (dx as f64 - ox).powi(2) + (dy as f64 - oy).powi(2);
+                            best = best.min(d2);
+                        }
+                    }
+                    continue;
+                }
                 for dx in -w..=w {
                     let k = (dx + w) as usize;
                     if cells[row + k] >= query.occupied_at && cells[probe_row + k] <= query.free_at

@@ -439,9 +439,9 @@ impl TileStore {
     /// Writes `value(old)` into the cells `offsets` of tile `t`, one after the other:
     /// the same as a [`TileStore::write`] per cell, in order, but the tile is looked
     /// up (and copied, if shared) once for the run rather than once per cell. A ray
-    /// crosses a tile in a run of up to a hundred cells, and each separate write
-    /// re-reads the slot and the tile's reference count, which sit on other cache
-    /// lines than the cell. As with `write`, a run that changes no cell of an
+    /// crosses a tile in a run of up to 64 cells, and each separate write re-reads
+    /// the slot and the tile's reference count (an atomic exchange), which sit on
+    /// other cache lines than the cell. As with `write`, a run that changes no cell of an
     /// allocated tile leaves it alone (no copy), and a tile that was never allocated
     /// is allocated. The slot rectangle must cover `t` ([`TileStore::reserve`]).
     #[inline]

@@ -36,7 +36,7 @@ use emslam_core::expected::expected_map_dense;
 use emslam_core::information::EntropyRegion;
 use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 use emslam_io::carmen::{ReadOptions, read_log};
-use emslam_sim::{Scenario, simulate};
+use emslam_sim::{BUILTIN_WORLDS, Scenario, simulate};
 use emslam_slam::uncertainty::{Measurer, UncertaintyConfig, measure};
 use emslam_slam::{MappingSession, RbpfConfig};
 
@@ -110,20 +110,22 @@ fn log_readings(path: &Path) -> Vec<Reading> {
 }
 
 /// The readings of a built-in scenario of the simulator, driven `laps` times round
-/// its path (the time cap grows with it).
-fn simulated_readings(name: &str, laps: u32) -> Vec<Reading> {
-    let mut scenario = Scenario::builtin(name).expect("a built-in scenario");
+/// its path (the time cap grows with it); `None` for a name that is not built in.
+fn simulated_readings(name: &str, laps: u32) -> Option<Vec<Reading>> {
+    let mut scenario = Scenario::builtin(name)?;
     scenario.path.laps = laps;
     scenario.duration_s *= f64::from(laps);
-    let run = simulate(&scenario).expect("a valid scenario");
-    run.steps
+    let run = simulate(&scenario).expect("a built-in scenario simulates");
+    let readings = run
+        .steps
         .into_iter()
         .map(|s| Reading {
             odom_from_robot: s.odom_from_robot,
             robot_from_laser: s.robot_from_laser,
             scan: s.scan,
         })
-        .collect()
+        .collect();
+    Some(readings)
 }
 
 fn run(name: &str, readings: &[Reading], options: &Options) {
@@ -283,12 +285,17 @@ fn main() {
         if let Some(spec) = log.to_str().and_then(|l| l.strip_prefix("sim:")) {
             let (name, laps) = spec.split_once(':').unwrap_or((spec, "1"));
             let laps: u32 = laps.parse().expect("sim:NAME:LAPS takes a number of laps");
-            let readings = simulated_readings(name, laps);
-            run(
-                &format!("simulated {name}, {laps} laps"),
-                &readings,
-                &options,
-            );
+            match simulated_readings(name, laps) {
+                Some(readings) => run(
+                    &format!("simulated {name}, {laps} laps"),
+                    &readings,
+                    &options,
+                ),
+                None => println!(
+                    "skipped: no built-in scenario {name:?} (built in: {})",
+                    BUILTIN_WORLDS.join(", ")
+                ),
+            }
         } else if log.exists() {
             let name = log.file_name().map_or_else(
                 || log.display().to_string(),

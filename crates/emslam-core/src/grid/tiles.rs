@@ -446,6 +446,10 @@ impl TileStore {
     /// is allocated. The slot rectangle must cover `t` ([`TileStore::reserve`]).
     #[inline]
     pub fn write_run(&mut self, t: TileIndex, offsets: &[u16], value: impl Fn(LogOdds) -> LogOdds) {
+        if offsets.is_empty() {
+            // No write: an unallocated tile stays unallocated.
+            return;
+        }
         let first_change = match self.get(t) {
             Some(tile) => {
                 let cells = tile.cells();

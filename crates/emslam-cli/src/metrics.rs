@@ -19,7 +19,8 @@ use std::time::Instant;
 use anyhow::Context;
 use serde_json::json;
 
-use emslam_experiments::{outputs, uncertainty_plot};
+use emslam_experiments::outputs::{self, MARGIN_CELLS};
+use emslam_experiments::uncertainty_plot;
 use emslam_io::carmen::LaserReading;
 use emslam_io::mapimage;
 use emslam_slam::detect::{ClosureFlags, DetectorsConfig, LoopClosureDetectors};
@@ -27,9 +28,6 @@ use emslam_slam::uncertainty::{
     Measurer, StepMeasures, UncertaintyConfig, measure, measure_with_map,
 };
 use emslam_slam::{Rbpf, StepReport};
-
-/// Margin of unknown cells around the expected-map images, as around `map.png`.
-const MARGIN_CELLS: usize = 10;
 
 /// Runs of `measure` on the final particles whose best time the summary reports.
 const FINAL_TIMING_RUNS: usize = 5;

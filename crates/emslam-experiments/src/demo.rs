@@ -33,6 +33,7 @@ use crate::evaluation::{DEFAULT_TOLERANCE_CELLS, ate, score_with};
 use crate::figure::detection::{LEAD_M, MAX_DELAY_M, Verdict, judge};
 use crate::figure::ensemble::{true_closures_m, world_region};
 use crate::mapscore::MapScore;
+use crate::outputs::MARGIN_CELLS;
 use crate::plural;
 use crate::simulation::{
     LapEnd, drift_at_lap_end, lap_length, truth_path, world_and_start, write_log, write_maps,
@@ -94,8 +95,6 @@ const AROUND_CLOSURE_M: f64 = 20.0;
 /// The EM snapshots: this far before and after the true closure, metres.
 const SNAPSHOT_BEFORE_M: f64 = 5.0;
 const SNAPSHOT_AFTER_M: f64 = 15.0;
-/// Margin of unknown cells around the map pictures.
-const MARGIN_CELLS: usize = 10;
 
 /// What to run.
 #[derive(Clone, Debug)]

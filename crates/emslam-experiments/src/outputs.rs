@@ -11,7 +11,8 @@ use emslam_core::OccupancyGrid;
 use emslam_io::mapimage;
 use emslam_slam::Rbpf;
 
-/// Unknown cells around the pictures of a run's maps.
+/// Unknown cells around the pictures of a run's maps: `map.png`, `expected_map.png`
+/// and the expected-map snapshots of `emslam map`, the demo and the figures.
 pub const MARGIN_CELLS: usize = 10;
 
 /// Writes `map.pgm`, `map.yaml` and `map.png` of `grid` into `out`, with `lines` drawn

@@ -37,6 +37,7 @@ use emslam_slam::{MappingSession, RbpfConfig};
 
 use crate::Progress;
 use crate::evaluation::ate;
+use crate::outputs::MARGIN_CELLS;
 use crate::simulation::{truth_of, world_and_start};
 
 /// A true revisit is a return within this distance of a place left at least
@@ -49,8 +50,6 @@ pub const REVISIT_SEPARATION_M: f64 = 50.0;
 pub const RELATION_REVISIT_GAP_S: f64 = 120.0;
 /// Revisit relations closer than this in time belong to one return.
 pub const RELATION_EVENT_GAP_S: f64 = 30.0;
-/// Margin of unknown cells around the EM snapshots.
-const SNAPSHOT_MARGIN_CELLS: usize = 10;
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -417,7 +416,7 @@ fn realize(
             let (m, em) = measure_with_map(filter, &measures_config)
                 .with_context(|| format!("cannot measure the particles at update {update}"))?;
             let (label, _) = &moments.expect("due")[next_moment];
-            if let Some(image) = mapimage::image_from_expected_map(&em, SNAPSHOT_MARGIN_CELLS) {
+            if let Some(image) = mapimage::image_from_expected_map(&em, MARGIN_CELLS) {
                 snapshots.push(Snapshot {
                     label: label.clone(),
                     distance_m: input.distance_m,
@@ -451,7 +450,7 @@ fn realize(
         for (label, _) in &moments[next_moment.min(moments.len())..] {
             let (_, em) = measure_with_map(filter, &measures_config)
                 .context("cannot measure the final particles")?;
-            if let Some(image) = mapimage::image_from_expected_map(&em, SNAPSHOT_MARGIN_CELLS) {
+            if let Some(image) = mapimage::image_from_expected_map(&em, MARGIN_CELLS) {
                 snapshots.push(Snapshot {
                     label: label.clone(),
                     distance_m: inputs.last().map_or(0.0, |i| i.distance_m),

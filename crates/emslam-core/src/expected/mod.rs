@@ -37,10 +37,10 @@
 //! over 85 to 130 indices, almost none shared by all; fr-clinic: 11 000 to 22 000
 //! distinct tiles over 750 to 5 800 indices, because its particles' lineages stay
 //! apart for hundreds of metres; an index every particle shares costs next to
-//! nothing). [`ExpectedMapStats::weighed_cells`] counts the cells that cost. The
-//! tiles are walked row by row across the distinct tiles, so one row's accumulators
-//! stay in the first-level cache (band by band, or tile by tile, measured 15 % and
-//! 17 % more CPU on intel).
+//! nothing). [`ExpectedMapStats::weighed_cells`] counts the cells that cost. Each
+//! distinct tile is read once, front to back, into accumulators of one tile that stay
+//! in the first-level cache (a walk row by row across the distinct tiles, kept while
+//! the tiles fitted in the caches, cost 1.3 times the CPU on fr-clinic, whose do not).
 //!
 //! Why it streams rather than keeping state between steps: a step *writes* little
 //! (on intel 2–7 % of the (distinct tile, 8 × 8 block) pairs change per update), but
@@ -543,7 +543,20 @@ struct Scratch {
     /// is (`(0.5 + W (p − 0.5)) as f32 == p` for every cell value; see
     /// [`table_is_exact`]). Tiles held by every particle all carry the same total.
     exact_total: Option<u64>,
+    /// Per chunk of [`CHUNK_CELLS`] cells: the weight of the tiles equal to the
+    /// reference there.
+    weight_on_reference: Box<[f64; TILE_CHUNKS]>,
+    /// Per chunk: whether every tile equals the reference there.
+    pure: Box<[bool; TILE_CHUNKS]>,
+    /// Per cell: `Σ W_g (p_g − 0.5)` over the tiles that differ from the reference
+    /// in the cell's chunk.
+    acc: Box<[f64; TILE_CELLS]>,
 }
+
+/// Cells compared at once between tiles: eight, one 8-byte word.
+const CHUNK_CELLS: usize = 8;
+/// Chunks in a tile.
+const TILE_CHUNKS: usize = TILE_CELLS / CHUNK_CELLS;
 
 impl Scratch {
     fn new() -> Self {
@@ -551,6 +564,9 @@ impl Scratch {
             memo: EntropyMemo::new(),
             pending: Vec::with_capacity(TILE_CELLS),
             exact_total: None,
+            weight_on_reference: Box::new([0.0; TILE_CHUNKS]),
+            pure: Box::new([true; TILE_CHUNKS]),
+            acc: Box::new([0.0; TILE_CELLS]),
         }
     }
 
@@ -608,10 +624,41 @@ fn table_is_exact(total: f64) -> bool {
 /// value in the same way).
 fn expected_tile(
     groups: &[(&Tile, f64)],
+    out: Option<&mut [f32; TILE_CELLS]>,
+    scratch: &mut Scratch,
+) -> TileOutcome {
+    // Compiled once more for AVX2 and chosen at run time where the processor has it
+    // (fr-clinic, first 600 updates: 0.93 of the measures' CPU of the plain build;
+    // the AVX-512 build was 1.08, its gathers slower than the scalar look-ups).
+    // Every operation is an exactly rounded IEEE one in the same order, so both
+    // builds give the same bits.
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        struct Kernel<'a, 'b>(
+            &'a [(&'b Tile, f64)],
+            Option<&'a mut [f32; TILE_CELLS]>,
+            &'a mut Scratch,
+        );
+        impl pulp::NullaryFnOnce for Kernel<'_, '_> {
+            type Output = TileOutcome;
+            #[inline(always)]
+            fn call(self) -> TileOutcome {
+                expected_tile_kernel(self.0, self.1, self.2)
+            }
+        }
+        return simd.vectorize(Kernel(groups, out, scratch));
+    }
+    expected_tile_kernel(groups, out, scratch)
+}
+
+/// [`expected_tile`]'s body, inlined into each build of it.
+#[inline(always)]
+fn expected_tile_kernel(
+    groups: &[(&Tile, f64)],
     mut out: Option<&mut [f32; TILE_CELLS]>,
     scratch: &mut Scratch,
 ) -> TileOutcome {
-    const LANES: usize = 8;
+    const LANES: usize = CHUNK_CELLS;
     const ROW: usize = TILE_SIDE as usize;
     const ROW_CHUNKS: usize = ROW / LANES;
     let centred = &*CENTRED_P;
@@ -661,19 +708,27 @@ fn expected_tile(
     let memo = &mut scratch.memo;
     let pending = &mut scratch.pending;
     pending.clear();
-    // Row by row across the tiles, so that the accumulators of one row (half a
-    // kilobyte) stay in the first-level cache beside the rows streamed through.
-    for (row, reference_cells) in reference_rows.iter().enumerate() {
-        let (reference_chunks, _) = reference_cells.as_chunks::<LANES>();
-        // The weight of the tiles equal to the reference in each chunk (summed in
-        // group order, so a pure chunk's is bitwise `total`), whether any tile
-        // differs there, and `Σ W_g (p_g − 0.5)` over the tiles that differ.
-        let mut weight_on_reference = [reference_weight; ROW_CHUNKS];
-        let mut pure = [true; ROW_CHUNKS];
-        let mut acc = [0.0f64; ROW];
-        for &(tile, weight) in others {
-            let (rows, _) = tile.cells().as_chunks::<ROW>();
-            let (chunks, _) = rows[row].as_chunks::<LANES>();
+    // Tile by tile, each read front to back once: a contiguous 4 KiB run that the
+    // hardware prefetches, where a walk row by row across the tiles jumped between
+    // pages (fr-clinic, whose distinct tiles do not fit in the caches: 0.77 of the
+    // measures' CPU; intel, whose do: the same). The accumulators of the whole tile
+    // (32 KiB) stay in the first-level cache.
+    //
+    // The weight of the tiles equal to the reference in each chunk (summed in group
+    // order, so a pure chunk's is bitwise `total`), whether any tile differs there,
+    // and `Σ W_g (p_g − 0.5)` over the tiles that differ.
+    let weight_on_reference = &mut scratch.weight_on_reference;
+    weight_on_reference.fill(reference_weight);
+    let pure = &mut scratch.pure;
+    pure.fill(true);
+    let acc = &mut scratch.acc;
+    acc.fill(0.0);
+    for &(tile, weight) in others {
+        let (rows, _) = tile.cells().as_chunks::<ROW>();
+        for (row, (cells, reference_cells)) in rows.iter().zip(reference_rows).enumerate() {
+            let (chunks, _) = cells.as_chunks::<LANES>();
+            let (reference_chunks, _) = reference_cells.as_chunks::<LANES>();
+            let first = row * ROW_CHUNKS;
             // Whole rows are often equal: one test (of eight 8-byte comparisons,
             // without branches) skips them.
             let row_equal = chunks
@@ -681,60 +736,61 @@ fn expected_tile(
                 .zip(reference_chunks)
                 .fold(true, |equal, (a, b)| equal & (a == b));
             if row_equal {
-                for w in &mut weight_on_reference {
+                for w in &mut weight_on_reference[first..first + ROW_CHUNKS] {
                     *w += weight;
                 }
                 continue;
             }
             for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_chunks).enumerate() {
+                let k = first + j;
                 if chunk == reference_chunk {
-                    weight_on_reference[j] += weight;
+                    weight_on_reference[k] += weight;
                     continue;
                 }
-                pure[j] = false;
-                let lanes = acc[j * LANES..(j + 1) * LANES].iter_mut().zip(chunk);
+                pure[k] = false;
+                let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
                 for (a, &v) in lanes {
                     *a += weight * centred[v as u8 as usize];
                 }
             }
         }
-        // Pure chunks are counted by value; the others are measured cell by cell,
-        // lane by lane.
-        for (j, reference_chunk) in reference_chunks.iter().enumerate() {
-            let k = row * ROW_CHUNKS + j;
-            if pure[j] {
-                histogram(reference_chunk, &mut counts);
-                if let Some(tile) = out.as_deref_mut() {
-                    let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
-                    for (p, &r) in cells.zip(reference_chunk) {
-                        *p = (0.5 + total * centred[r as u8 as usize]) as f32;
-                    }
+    }
+    // Pure chunks are counted by value; the others are measured cell by cell, lane
+    // by lane.
+    let (reference_chunks, _) = reference.cells().as_chunks::<LANES>();
+    for (k, reference_chunk) in reference_chunks.iter().enumerate() {
+        if pure[k] {
+            histogram(reference_chunk, &mut counts);
+            if let Some(tile) = out.as_deref_mut() {
+                let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
+                for (p, &r) in cells.zip(reference_chunk) {
+                    *p = (0.5 + total * centred[r as u8 as usize]) as f32;
                 }
-                continue;
             }
-            weighed_chunks += 1;
-            let w = weight_on_reference[j];
-            let lanes = acc[j * LANES..(j + 1) * LANES].iter();
-            for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
-                let r = r as u8 as usize;
-                let p = (0.5 + (*a + w * centred[r])) as f32;
-                if let Some(tile) = out.as_deref_mut() {
-                    tile[k * LANES + lane] = p;
-                }
-                if (p - 0.5).abs() > OBSERVED_TOLERANCE {
-                    // The table holds exactly binary_entropy_bits(p_table[r]); other
-                    // values wait for one vectorised pass below.
-                    if p == p_table[r] {
-                        let h = entropy[r];
-                        observed_entropy[lane] += h;
-                        observed_information[lane] += 1.0 - h;
-                        observed += 1;
-                    } else {
-                        pending.push(p);
-                    }
+            continue;
+        }
+        weighed_chunks += 1;
+        let w = weight_on_reference[k];
+        let lanes = acc[k * LANES..(k + 1) * LANES].iter();
+        for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
+            let r = r as u8 as usize;
+            let p = (0.5 + (*a + w * centred[r])) as f32;
+            if let Some(tile) = out.as_deref_mut() {
+                tile[k * LANES + lane] = p;
+            }
+            if (p - 0.5).abs() > OBSERVED_TOLERANCE {
+                // The table holds exactly binary_entropy_bits(p_table[r]); other
+                // values wait for one vectorised pass below.
+                if p == p_table[r] {
+                    let h = entropy[r];
+                    observed_entropy[lane] += h;
+                    observed_information[lane] += 1.0 - h;
+                    observed += 1;
                 } else {
-                    unobserved += 1;
+                    pending.push(p);
                 }
+            } else {
+                unobserved += 1;
             }
         }
     }

@@ -631,10 +631,13 @@ fn expected_tile(
     // (fr-clinic, first 600 updates: 0.93 of the measures' CPU of the plain build;
     // the AVX-512 build was 1.08, its gathers slower than the scalar look-ups).
     // Every operation is an exactly rounded IEEE one in the same order, so both
-    // builds give the same bits.
+    // builds give the same bits. That build also asks for the next tile's rows while
+    // it reads the current one's (a hint, no read: 0.93 again on fr-clinic, whose
+    // tiles come from memory, and 0.90 on intel).
     #[cfg(target_arch = "x86_64")]
     if let Some(simd) = pulp::x86::V3::try_new() {
         struct Kernel<'a, 'b>(
+            pulp::x86::V3,
             &'a [(&'b Tile, f64)],
             Option<&'a mut [f32; TILE_CELLS]>,
             &'a mut Scratch,
@@ -643,20 +646,27 @@ fn expected_tile(
             type Output = TileOutcome;
             #[inline(always)]
             fn call(self) -> TileOutcome {
-                expected_tile_kernel(self.0, self.1, self.2)
+                let simd = self.0;
+                let prefetch = |row: &[i8]| {
+                    simd.sse
+                        ._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(row.as_ptr());
+                };
+                expected_tile_kernel(self.1, self.2, self.3, prefetch)
             }
         }
-        return simd.vectorize(Kernel(groups, out, scratch));
+        return simd.vectorize(Kernel(simd, groups, out, scratch));
     }
-    expected_tile_kernel(groups, out, scratch)
+    expected_tile_kernel(groups, out, scratch, |_| {})
 }
 
-/// [`expected_tile`]'s body, inlined into each build of it.
+/// [`expected_tile`]'s body, inlined into each build of it; `prefetch` hints that a row of
+/// cells will be read soon (or does nothing).
 #[inline(always)]
 fn expected_tile_kernel(
     groups: &[(&Tile, f64)],
     mut out: Option<&mut [f32; TILE_CELLS]>,
     scratch: &mut Scratch,
+    prefetch: impl Fn(&[i8]),
 ) -> TileOutcome {
     const LANES: usize = CHUNK_CELLS;
     const ROW: usize = TILE_SIDE as usize;
@@ -723,9 +733,18 @@ fn expected_tile_kernel(
     pure.fill(true);
     let acc = &mut scratch.acc;
     acc.fill(0.0);
-    for &(tile, weight) in others {
+    // The hardware prefetcher stops at the end of a page, so each tile would
+    // start with misses: its rows are asked for one by one while the previous
+    // tile is read.
+    for (g, &(tile, weight)) in others.iter().enumerate() {
         let (rows, _) = tile.cells().as_chunks::<ROW>();
+        let next = others
+            .get(g + 1)
+            .map(|(t, _)| t.cells().as_chunks::<ROW>().0);
         for (row, (cells, reference_cells)) in rows.iter().zip(reference_rows).enumerate() {
+            if let Some(next) = next {
+                prefetch(&next[row]);
+            }
             let (chunks, _) = cells.as_chunks::<LANES>();
             let (reference_chunks, _) = reference_cells.as_chunks::<LANES>();
             let first = row * ROW_CHUNKS;
@@ -748,9 +767,10 @@ fn expected_tile_kernel(
                     continue;
                 }
                 pure[k] = false;
-                let lanes = acc[k * LANES..(k + 1) * LANES].iter_mut().zip(chunk);
-                for (a, &v) in lanes {
-                    *a += weight * centred[v as u8 as usize];
+                let c: [f64; LANES] = std::array::from_fn(|l| centred[chunk[l] as u8 as usize]);
+                let (lanes, _) = acc[k * LANES..(k + 1) * LANES].as_chunks_mut::<LANES>();
+                for (a, c) in lanes[0].iter_mut().zip(c) {
+                    *a += weight * c;
                 }
             }
         }

@@ -1033,6 +1033,46 @@ mod tests {
         assert_eq!(s.stats.weighed_cells, 16);
     }
 
+    /// The build chosen at run time (AVX2 where the processor has it, with prefetch
+    /// hints) and the plain build give the same bits, cell values and sums, on tiles
+    /// that differ in some chunks, in whole rows, and not at all.
+    #[test]
+    fn every_build_of_the_kernel_gives_the_same_bits() {
+        let mut base = OccupancyGrid::new(0.05);
+        for x in -70..70 {
+            for y in -40..40 {
+                base.set_log_odds(CellIndex { x, y }, ((x * 13 + y * 7) % 120) as i8);
+            }
+        }
+        let mut grids = vec![base.clone(), base.clone(), base.clone(), base];
+        for (i, g) in grids.iter_mut().enumerate() {
+            let i = i as i32;
+            for x in -60..(10 * i) {
+                g.set_log_odds(CellIndex { x, y: 3 * i }, (90 - 50 * i) as i8);
+            }
+            for y in -30..30 {
+                g.set_log_odds(CellIndex { x: 5 + i, y }, (-100 + 30 * i) as i8);
+            }
+        }
+        let refs: Vec<&OccupancyGrid> = grids.iter().collect();
+        let w = normalized_weights(&[0.1, 0.4, 0.2, 0.3], 4).unwrap();
+        let (jobs, _) = tile_jobs(&refs, &w);
+        assert!(jobs.iter().any(|j| j.groups.len() > 1));
+        let mut scratch = Scratch::new();
+        for job in &jobs {
+            let (mut a, mut b) = (zeroed_tile(), zeroed_tile());
+            let dispatched = expected_tile(&job.groups, Some(&mut a), &mut scratch);
+            let plain = expected_tile_kernel(&job.groups, Some(&mut b), &mut scratch, |_| {});
+            assert_eq!(a, b, "{:?}", job.index);
+            assert_eq!(dispatched.em, plain.em, "{:?}", job.index);
+            assert_eq!(dispatched.weighed_cells, plain.weighed_cells);
+            assert_eq!(
+                dispatched.particle_information_bits.to_bits(),
+                plain.particle_information_bits.to_bits()
+            );
+        }
+    }
+
     #[test]
     fn unknown_cells_are_exactly_one_half() {
         let mut a = OccupancyGrid::new(0.05);

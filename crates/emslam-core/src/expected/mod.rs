@@ -1044,7 +1044,7 @@ mod tests {
                 base.set_log_odds(CellIndex { x, y }, ((x * 13 + y * 7) % 120) as i8);
             }
         }
-        let mut grids = vec![base.clone(), base.clone(), base.clone(), base];
+        let mut grids = [base.clone(), base.clone(), base.clone(), base];
         for (i, g) in grids.iter_mut().enumerate() {
             let i = i as i32;
             for x in -60..(10 * i) {

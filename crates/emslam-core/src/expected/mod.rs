@@ -962,17 +962,24 @@ mod tests {
         assert!(expected_map_dense(&[&a, &b], &[1.0, 1.0]).is_err());
     }
 
+    /// A grid whose cells `x ∈ [-70, 70)`, `y ∈ ys` hold `value(x, y)`: a base map
+    /// over several tiles for particles to rewrite.
+    fn patterned_grid(ys: std::ops::Range<i32>, value: impl Fn(i32, i32) -> i8) -> OccupancyGrid {
+        let mut grid = OccupancyGrid::new(0.05);
+        for x in -70..70 {
+            for y in ys.clone() {
+                grid.set_log_odds(CellIndex { x, y }, value(x, y));
+            }
+        }
+        grid
+    }
+
     #[test]
     fn summary_matches_the_stored_map_and_the_particles() {
         use crate::information::grid_information;
         // Three particles sharing a base map, each rewriting part of it, one tile
         // only some of them hold, and one particle of zero weight.
-        let mut base = OccupancyGrid::new(0.05);
-        for x in -70..70 {
-            for y in -10..10 {
-                base.set_log_odds(CellIndex { x, y }, ((x * 7 + y * 3) % 90) as i8);
-            }
-        }
+        let base = patterned_grid(-10..10, |x, y| ((x * 7 + y * 3) % 90) as i8);
         let mut grids = [base.clone(), base.clone(), base.clone(), base];
         for (i, g) in grids.iter_mut().enumerate() {
             for x in 0..(20 * (i as i32 + 1)) {
@@ -1038,12 +1045,7 @@ mod tests {
     /// that differ in some chunks, in whole rows, and not at all.
     #[test]
     fn every_build_of_the_kernel_gives_the_same_bits() {
-        let mut base = OccupancyGrid::new(0.05);
-        for x in -70..70 {
-            for y in -40..40 {
-                base.set_log_odds(CellIndex { x, y }, ((x * 13 + y * 7) % 120) as i8);
-            }
-        }
+        let base = patterned_grid(-40..40, |x, y| ((x * 13 + y * 7) % 120) as i8);
         let mut grids = [base.clone(), base.clone(), base.clone(), base];
         for (i, g) in grids.iter_mut().enumerate() {
             let i = i as i32;

@@ -551,6 +551,8 @@ struct Scratch {
     /// Per cell: `Σ W_g (p_g − 0.5)` over the tiles that differ from the reference
     /// in the cell's chunk.
     acc: Box<[f64; TILE_CELLS]>,
+    /// Per cell value: the current tile's weight times `p − 0.5`.
+    weighted: Box<[f64; 256]>,
 }
 
 /// Cells compared at once between tiles: eight, one 8-byte word.
@@ -567,6 +569,7 @@ impl Scratch {
             weight_on_reference: Box::new([0.0; TILE_CHUNKS]),
             pure: Box::new([true; TILE_CHUNKS]),
             acc: Box::new([0.0; TILE_CELLS]),
+            weighted: Box::new([0.0; 256]),
         }
     }
 
@@ -736,7 +739,14 @@ fn expected_tile_kernel(
     // The hardware prefetcher stops at the end of a page, so each tile would
     // start with misses: its rows are asked for one by one while the previous
     // tile is read.
+    let weighted = &mut scratch.weighted;
     for (g, &(tile, weight)) in others.iter().enumerate() {
+        // `W_g (p(v) − 0.5)` for every value: the same products the look-ups would
+        // form, once per tile rather than once per differing cell (a tile differs in
+        // hundreds of chunks on real logs: 0.96–0.97 of the measures' CPU).
+        for (w, &c) in weighted.iter_mut().zip(centred) {
+            *w = weight * c;
+        }
         let (rows, _) = tile.cells().as_chunks::<ROW>();
         let next = others
             .get(g + 1)
@@ -767,10 +777,10 @@ fn expected_tile_kernel(
                     continue;
                 }
                 pure[k] = false;
-                let c: [f64; LANES] = std::array::from_fn(|l| centred[chunk[l] as u8 as usize]);
+                let c: [f64; LANES] = std::array::from_fn(|l| weighted[chunk[l] as u8 as usize]);
                 let (lanes, _) = acc[k * LANES..(k + 1) * LANES].as_chunks_mut::<LANES>();
                 for (a, c) in lanes[0].iter_mut().zip(c) {
-                    *a += weight * c;
+                    *a += c;
                 }
             }
         }

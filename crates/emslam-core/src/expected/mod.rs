@@ -736,10 +736,10 @@ fn expected_tile_kernel(
     pure.fill(true);
     let acc = &mut scratch.acc;
     acc.fill(0.0);
+    let weighted = &mut scratch.weighted;
     // The hardware prefetcher stops at the end of a page, so each tile would
     // start with misses: its rows are asked for one by one while the previous
     // tile is read.
-    let weighted = &mut scratch.weighted;
     for (g, &(tile, weight)) in others.iter().enumerate() {
         // `W_g (p(v) − 0.5)` for every value: the same products the look-ups would
         // form, once per tile rather than once per differing cell (a tile differs in

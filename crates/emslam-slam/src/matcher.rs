@@ -156,7 +156,7 @@ pub struct MatchResult {
     pub world_from_robot: Pose2,
     /// Matching score at that pose (≈ number of well-matched beams).
     pub score: f64,
-    /// Score evaluations spent.
+    /// Score evaluations spent (a pose the climb comes back to is scored once).
     pub evaluations: u32,
 }
 
@@ -346,11 +346,29 @@ impl ScanMatcher {
         robot_from_laser: &Pose2,
         scan: &PreparedScan,
     ) -> MatchResult {
+        // The climber steps back onto poses it has scored (after a move of +dl the
+        // candidate −dl is where it came from: intel's 4.83 M scores become 4.15 M),
+        // so each pose's score is kept and a pose with the same bits is not scored again.
+        // The score is a function of the pose, so the climb and its result are the
+        // same as without the memo.
+        let mut scored: Vec<(Pose2, f64)> = Vec::with_capacity(64);
+        let mut score_at = |pose: Pose2| -> f64 {
+            let same = |p: &Pose2| {
+                p.x.to_bits() == pose.x.to_bits()
+                    && p.y.to_bits() == pose.y.to_bits()
+                    && p.theta.to_bits() == pose.theta.to_bits()
+            };
+            if let Some(&(_, s)) = scored.iter().find(|(p, _)| same(p)) {
+                return s;
+            }
+            let s = self.score(grid, &pose, robot_from_laser, scan);
+            scored.push((pose, s));
+            s
+        };
         // A coarse sweep in heading first: odometry is worst in rotation, and a
         // climber that starts more than a step or two off in θ finds a local optimum.
         let mut current = initial;
-        let mut current_score = self.score(grid, &current, robot_from_laser, scan);
-        let mut evaluations = 1;
+        let mut current_score = score_at(current);
         let k = self.config.heading_sweep as i32;
         for j in (-k..=k).filter(|&j| j != 0) {
             let candidate = Pose2::new(
@@ -358,8 +376,7 @@ impl ScanMatcher {
                 initial.y,
                 initial.theta + j as f64 * self.config.angular_step,
             );
-            let s = self.score(grid, &candidate, robot_from_laser, scan);
-            evaluations += 1;
+            let s = score_at(candidate);
             if s > current_score {
                 current = candidate;
                 current_score = s;
@@ -380,8 +397,7 @@ impl ScanMatcher {
                 (0.0, 0.0, -da),
             ] {
                 let candidate = Pose2::new(current.x + dx, current.y + dy, current.theta + dt);
-                let s = self.score(grid, &candidate, robot_from_laser, scan);
-                evaluations += 1;
+                let s = score_at(candidate);
                 if s > best_score {
                     best_score = s;
                     best = candidate;
@@ -399,6 +415,7 @@ impl ScanMatcher {
                 da *= 0.5;
             }
         }
+        let evaluations = scored.len() as u32;
         MatchResult {
             world_from_robot: current,
             score: current_score,
@@ -480,5 +497,80 @@ mod tests {
         let at_truth = matcher.log_likelihood(&grid, &moved, &Pose2::IDENTITY, &scan);
         let off = matcher.log_likelihood(&grid, &guess, &Pose2::IDENTITY, &scan);
         assert!(at_truth > off);
+    }
+
+    /// The climb without the memo of scored poses, scoring every candidate: the
+    /// pose, score and number of candidates it considered.
+    fn climb_scoring_every_candidate(
+        matcher: &ScanMatcher,
+        grid: &OccupancyGrid,
+        initial: Pose2,
+        scan: &PreparedScan,
+    ) -> (Pose2, f64, u32) {
+        let c = &matcher.config;
+        let score = |p: &Pose2| matcher.score(grid, p, &Pose2::IDENTITY, scan);
+        let (mut current, mut current_score, mut candidates) = (initial, score(&initial), 1);
+        let k = c.heading_sweep as i32;
+        for j in (-k..=k).filter(|&j| j != 0) {
+            let p = Pose2::new(
+                initial.x,
+                initial.y,
+                initial.theta + j as f64 * c.angular_step,
+            );
+            candidates += 1;
+            if score(&p) > current_score {
+                (current, current_score) = (p, score(&p));
+            }
+        }
+        let (mut dl, mut da, mut refinements) = (c.linear_step, c.angular_step, 0);
+        for _ in 0..200 {
+            let (mut best, mut best_score) = (current, current_score);
+            for (dx, dy, dt) in [(dl, 0.0, 0.0), (-dl, 0.0, 0.0), (0.0, dl, 0.0)]
+                .into_iter()
+                .chain([(0.0, -dl, 0.0), (0.0, 0.0, da), (0.0, 0.0, -da)])
+            {
+                let p = Pose2::new(current.x + dx, current.y + dy, current.theta + dt);
+                candidates += 1;
+                if score(&p) > best_score {
+                    (best, best_score) = (p, score(&p));
+                }
+            }
+            if best_score > current_score {
+                (current, current_score) = (best, best_score);
+            } else {
+                refinements += 1;
+                if refinements > c.refinements {
+                    break;
+                }
+                (dl, da) = (dl * 0.5, da * 0.5);
+            }
+        }
+        (current, current_score, candidates)
+    }
+
+    #[test]
+    fn the_memo_of_scored_poses_changes_nothing_but_the_cost() {
+        let mut grid = OccupancyGrid::new(0.05);
+        let truth = Pose2::new(0.3, -0.2, 0.1);
+        grid.insert_scan(&truth, &room_scan(&truth), &BeamModel::default());
+        let config = MatcherConfig::default();
+        let matcher = ScanMatcher::new(&config, 0.05);
+        let mut saved = 0;
+        for (i, start) in [(0.12, -0.05, 0.04), (-0.2, 0.1, -0.12), (0.0, 0.0, 0.0)]
+            .into_iter()
+            .enumerate()
+        {
+            let moved = Pose2::new(0.3 + 0.1 * i as f64, -0.2, 0.1);
+            let scan = PreparedScan::new(&room_scan(&moved), &config);
+            let guess = Pose2::new(moved.x + start.0, moved.y + start.1, moved.theta + start.2);
+            let r = matcher.optimize(&grid, guess, &Pose2::IDENTITY, &scan);
+            let (pose, score, candidates) =
+                climb_scoring_every_candidate(&matcher, &grid, guess, &scan);
+            assert_eq!((r.world_from_robot, r.score), (pose, score), "start {i}");
+            assert!(r.evaluations <= candidates);
+            saved += candidates - r.evaluations;
+        }
+        // The climbs that move step back onto the poses they came from.
+        assert!(saved > 0);
     }
 }

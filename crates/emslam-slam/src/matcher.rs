@@ -188,6 +188,26 @@ impl ScanMatcher {
         &self.config
     }
 
+    /// Calls `f(i, end, toward_sensor)` for every point `i` of `points` seen from
+    /// `world_from_laser`: its end point in the world and the unit vector from there
+    /// back to the sensor. Every walk over a scan's points goes through here.
+    #[inline]
+    fn for_each_end(
+        &self,
+        world_from_laser: &Pose2,
+        points: &Points,
+        mut f: impl FnMut(usize, [f64; 2], [f64; 2]),
+    ) {
+        let (s, c) = world_from_laser.theta.sin_cos();
+        for (i, (p, b)) in points.in_laser.iter().zip(&points.bearings).enumerate() {
+            f(
+                i,
+                to_world(world_from_laser, s, c, p),
+                toward_sensor(s, c, b),
+            );
+        }
+    }
+
     /// Calls `f(d²)` for every point, with `None` for points that match nothing
     /// in the window.
     #[inline]
@@ -198,12 +218,9 @@ impl ScanMatcher {
         points: &Points,
         mut f: impl FnMut(Option<f64>),
     ) {
-        let (s, c) = world_from_laser.theta.sin_cos();
-        for (p, b) in points.in_laser.iter().zip(&points.bearings) {
-            let end = to_world(world_from_laser, s, c, p);
-            let toward_sensor = toward_sensor(s, c, b);
-            f(grid.nearest_hit_sq(end, toward_sensor, &self.query));
-        }
+        self.for_each_end(world_from_laser, points, |_, end, toward_sensor| {
+            f(grid.nearest_hit_sq(end, toward_sensor, &self.query))
+        });
     }
 
     /// The matching score of a robot pose.
@@ -270,22 +287,14 @@ impl ScanMatcher {
         let inv = 1.0 / (self.config.likelihood_sigma * self.config.likelihood_sigma);
         let mut h = crate::gain::ZERO;
         let points = &scan.matched;
-        for ((p, b), n) in points
-            .in_laser
-            .iter()
-            .zip(&points.bearings)
-            .zip(&points.normals)
-        {
-            if n[0] == 0.0 && n[1] == 0.0 {
-                continue;
-            }
-            let end = to_world(&world_from_laser, s, c, p);
-            let toward_sensor = toward_sensor(s, c, b);
-            if grid
-                .nearest_hit_sq(end, toward_sensor, &self.query)
-                .is_none()
+        self.for_each_end(&world_from_laser, points, |i, end, toward_sensor| {
+            let n = points.normals[i];
+            if (n[0] == 0.0 && n[1] == 0.0)
+                || grid
+                    .nearest_hit_sq(end, toward_sensor, &self.query)
+                    .is_none()
             {
-                continue;
+                return;
             }
             let normal = [c * n[0] - s * n[1], s * n[0] + c * n[1]];
             // ∂end/∂θ about the robot's position.
@@ -300,7 +309,7 @@ impl ScanMatcher {
                     h[r][q] += j[r] * j[q] * inv;
                 }
             }
-        }
+        });
         h
     }
 
@@ -315,26 +324,21 @@ impl ScanMatcher {
         robot_from_laser: &Pose2,
         scan: &PreparedScan,
     ) -> f64 {
-        let world_from_laser = *world_from_robot * *robot_from_laser;
-        let (s, c) = world_from_laser.theta.sin_cos();
         let points = &scan.matched;
         if points.in_laser.is_empty() {
             return 0.0;
         }
         let mut contradicting = 0;
-        for (p, b) in points.in_laser.iter().zip(&points.bearings) {
-            let end = to_world(&world_from_laser, s, c, p);
-            if grid.log_odds(grid.cell_from_world(end)) > self.query.free_at {
-                continue;
-            }
-            let toward_sensor = toward_sensor(s, c, b);
-            if grid
-                .nearest_hit_sq(end, toward_sensor, &self.query)
-                .is_none()
+        let world_from_laser = *world_from_robot * *robot_from_laser;
+        self.for_each_end(&world_from_laser, points, |_, end, toward_sensor| {
+            if grid.log_odds(grid.cell_from_world(end)) <= self.query.free_at
+                && grid
+                    .nearest_hit_sq(end, toward_sensor, &self.query)
+                    .is_none()
             {
                 contradicting += 1;
             }
-        }
+        });
         contradicting as f64 / points.in_laser.len() as f64
     }
 

@@ -248,15 +248,40 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
             eprintln!("warning: {w}");
         }
         eprintln!(
-            "mapped {} scans ({} updates, {} resamplings) in {:.1} s; outputs in {}",
+            "mapped {} scans ({} updates, {} resamplings) in {:.1} s{}; outputs in {}",
             log.lasers.len(),
             stats.updates,
             stats.resamplings,
             mapping_s,
+            measures_share(
+                args.metrics_every,
+                measures["metrics_time_s"].as_f64().unwrap_or(0.0),
+                mapping_s
+            ),
             args.out.display()
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What the run's last line says of the uncertainty measures: their share of the
+/// time, and how to measure less often when they are most of it (on buildings whose
+/// particles disagree almost everywhere they cost more than the mapping).
+fn measures_share(every: usize, measures_s: f64, total_s: f64) -> String {
+    if every == 0 {
+        return String::new();
+    }
+    let cadence = if every == 1 {
+        "at every update".to_string()
+    } else {
+        format!("every {every} updates")
+    };
+    let hint = if measures_s > 0.5 * total_s {
+        " (`--metrics-every K` measures every K-th update)"
+    } else {
+        ""
+    };
+    format!(", {measures_s:.1} s of it measuring the uncertainty {cadence}{hint}")
 }
 
 /// The map files (map.pgm + map.yaml at full resolution, the map.png picture with
@@ -287,4 +312,23 @@ fn write_outputs(
     emslam_io::write_atomically(&traj, |w| write_trajectory(w, &stamped))
         .with_context(|| format!("cannot write {}", traj.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::measures_share;
+
+    #[test]
+    fn the_last_line_gives_the_measures_share_and_a_hint_when_they_dominate() {
+        assert_eq!(measures_share(0, 0.0, 10.0), "");
+        assert_eq!(
+            measures_share(1, 3.0, 10.0),
+            ", 3.0 s of it measuring the uncertainty at every update"
+        );
+        assert_eq!(
+            measures_share(5, 6.0, 10.0),
+            ", 6.0 s of it measuring the uncertainty every 5 updates \
+             (`--metrics-every K` measures every K-th update)"
+        );
+    }
 }

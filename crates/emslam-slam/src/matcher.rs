@@ -190,7 +190,8 @@ impl ScanMatcher {
 
     /// Calls `f(i, end, toward_sensor)` for every point `i` of `points` seen from
     /// `world_from_laser`: its end point in the world and the unit vector from there
-    /// back to the sensor. Every walk over a scan's points goes through here.
+    /// back to the sensor. Every walk of this matcher over a scan's points goes
+    /// through here.
     #[inline]
     fn for_each_end(
         &self,

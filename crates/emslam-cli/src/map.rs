@@ -253,11 +253,7 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
             stats.updates,
             stats.resamplings,
             mapping_s,
-            measures_share(
-                args.metrics_every,
-                measures["metrics_time_s"].as_f64().unwrap_or(0.0),
-                mapping_s
-            ),
+            measures_share(args.metrics_every, metrics.measure_seconds(), mapping_s),
             args.out.display()
         );
     }

@@ -98,6 +98,11 @@ impl MetricsRecorder {
         self.rows.last()
     }
 
+    /// Seconds spent measuring the recorded rows (summary.json's `metrics_time_s`).
+    pub(crate) fn measure_seconds(&self) -> f64 {
+        self.measure_s
+    }
+
     /// Whether any row is recorded.
     pub fn enabled(&self) -> bool {
         self.every > 0

@@ -56,7 +56,8 @@ pub struct MetricsRecorder {
     every: usize,
     snapshots: usize,
     config: UncertaintyConfig,
-    /// Keeps what it learnt of the particles' tiles from one update to the next.
+    /// Measures each recorded update (its configuration checked once; it keeps
+    /// nothing from one update to the next).
     measurer: Measurer,
     detectors: LoopClosureDetectors,
     rows: Vec<Row>,

@@ -212,7 +212,6 @@ pub fn run(args: MapArgs, cancel: &Cancel) -> anyhow::Result<ExitCode> {
         "updates": stats.updates,
         "resamplings": stats.resamplings,
         "match_evaluations": stats.match_evaluations,
-        "rejected_matches": stats.rejected_matches,
         "health": &health,
         "best_particle": session.filter().best_index(),
         "wall_time_s": started.elapsed().as_secs_f64(),

@@ -30,8 +30,6 @@ pub struct SessionStats {
     pub resamplings: usize,
     /// Scan-matcher score evaluations, all particles and updates.
     pub match_evaluations: u64,
-    /// Particle updates whose match was rejected (kept the odometry sample).
-    pub rejected_matches: u64,
 }
 
 /// Where one scan lies along the motion between two updates.
@@ -114,7 +112,6 @@ impl MappingSession {
         self.stats.updates = self.filter.updates();
         self.stats.resamplings = self.filter.resamplings();
         self.stats.match_evaluations += report.evaluations;
-        self.stats.rejected_matches += report.rejected_matches as u64;
         report
     }
 

@@ -730,13 +730,18 @@ fn expected_tile_kernel(
     // The weight of the tiles equal to the reference in each chunk (summed in group
     // order, so a pure chunk's is bitwise `total`), whether any tile differs there,
     // and `Σ W_g (p_g − 0.5)` over the tiles that differ.
-    let weight_on_reference = &mut scratch.weight_on_reference;
+    //
+    // Each buffer is borrowed as the array itself, not through its `Box`: a store
+    // into one could otherwise (for the compiler) move another's `Box`, whose
+    // pointer would be loaded again at every cell (fr-clinic, first 500 updates,
+    // and intel, first 1 000: 0.92 and 0.93 of the pass's CPU, the same bits).
+    let weight_on_reference: &mut [f64; TILE_CHUNKS] = &mut scratch.weight_on_reference;
     weight_on_reference.fill(reference_weight);
-    let pure = &mut scratch.pure;
+    let pure: &mut [bool; TILE_CHUNKS] = &mut scratch.pure;
     pure.fill(true);
-    let acc = &mut scratch.acc;
+    let acc: &mut [f64; TILE_CELLS] = &mut scratch.acc;
     acc.fill(0.0);
-    let weighted = &mut scratch.weighted;
+    let weighted: &mut [f64; 256] = &mut scratch.weighted;
     // The hardware prefetcher stops at the end of a page, so each tile would
     // start with misses: its rows are asked for one by one while the previous
     // tile is read.

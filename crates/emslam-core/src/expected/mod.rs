@@ -709,7 +709,6 @@ fn expected_tile_kernel(
             weighed_cells: 0,
         };
     }
-    let particle_information_bits = weighted_information_bits(groups);
 
     let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
     let mut counts = [[0u32; 256]; 4];
@@ -790,6 +789,11 @@ fn expected_tile_kernel(
             }
         }
     }
+    // Each tile's information sum sits in the cache line after its cells, which
+    // the hardware brings in as the cells stream past; asked for before them, each
+    // tile started with a miss (fr-clinic and intel, first 500 and 1 000 updates:
+    // 0.98 of the pass's CPU, the same bits).
+    let particle_information_bits = weighted_information_bits(groups);
     // Pure chunks are counted by value; the others are measured cell by cell, lane
     // by lane.
     let (reference_chunks, _) = reference.cells().as_chunks::<LANES>();

@@ -537,8 +537,12 @@ struct TileOutcome {
 /// so that no tile index pays for allocating and clearing it.
 struct Scratch {
     memo: EntropyMemo,
-    /// Probabilities of cells whose entropy is left to one vectorised pass.
-    pending: Vec<f32>,
+    /// Probabilities of cells whose entropy is left to one vectorised pass (each
+    /// cell of a tile at most once), filled from the front. A fixed array rather than
+    /// a `Vec`, whose length and capacity a push would load and store again for every
+    /// cell (fr-clinic, first 500 updates: 0.96 of the pass's CPU; intel, first
+    /// 1 000: 0.97; the same bits).
+    pending: Box<[f32; TILE_CELLS]>,
     /// Bits of the last total weight `W` found to leave the probability table as it
     /// is (`(0.5 + W (p − 0.5)) as f32 == p` for every cell value; see
     /// [`table_is_exact`]). Tiles held by every particle all carry the same total.
@@ -564,7 +568,7 @@ impl Scratch {
     fn new() -> Self {
         Scratch {
             memo: EntropyMemo::new(),
-            pending: Vec::with_capacity(TILE_CELLS),
+            pending: Box::new([0.0; TILE_CELLS]),
             exact_total: None,
             weight_on_reference: Box::new([0.0; TILE_CHUNKS]),
             pure: Box::new([true; TILE_CHUNKS]),
@@ -718,8 +722,8 @@ fn expected_tile_kernel(
     let mut unobserved = 0u64;
     let mut weighed_chunks = 0u64;
     let memo = &mut scratch.memo;
-    let pending = &mut scratch.pending;
-    pending.clear();
+    let pending: &mut [f32; TILE_CELLS] = &mut scratch.pending;
+    let mut pending_cells = 0usize;
     // Tile by tile, each read front to back once: a contiguous 4 KiB run that the
     // hardware prefetches, where a walk row by row across the tiles jumped between
     // pages (fr-clinic, whose distinct tiles do not fit in the caches: 0.77 of the
@@ -826,7 +830,8 @@ fn expected_tile_kernel(
                     observed_information[lane] += 1.0 - h;
                     observed += 1;
                 } else {
-                    pending.push(p);
+                    pending[pending_cells] = p;
+                    pending_cells += 1;
                 }
             } else {
                 unobserved += 1;
@@ -853,6 +858,7 @@ fn expected_tile_kernel(
             em.entropy_bits += n as f64;
         }
     }
+    let pending = &pending[..pending_cells];
     let logged = entropy_sum_bits(pending);
     em.entropy_bits += observed_entropy.iter().sum::<f64>() + logged + unobserved as f64;
     em.information_bits +=

@@ -156,6 +156,14 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
             let s = measure(session.filter(), &config).expect("measurable particles");
             let dt = process_cpu_ns() - c;
             assert_eq!(s.em_observed_cells, m.em_observed_cells);
+            // The measurer keeps the path walk between updates; a fresh one walks
+            // the tree: the same figures, bit for bit.
+            assert_eq!(s.path_entropy_nats.to_bits(), m.path_entropy_nats.to_bits());
+            assert_eq!(
+                s.path_entropy_xy_nats.to_bits(),
+                m.path_entropy_xy_nats.to_bits()
+            );
+            assert_eq!(s.path_updates, m.path_updates);
             dt as f64 * 1e-6
         } else {
             f64::NAN

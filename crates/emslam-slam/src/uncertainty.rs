@@ -52,7 +52,12 @@
 //! particles' newest nodes, merging particles as their histories meet (nodes are
 //! shared), and stops walking once one node is left: every older update then has a
 //! single pose, whose floored entropy is a constant. [`measure`] caches nothing
-//! across steps, so its figures depend only on the particle set.
+//! across steps, so its figures depend only on the particle set. A [`Measurer`]
+//! keeps the walk's plan (which poses each level fits, where each weight goes; it
+//! depends on the tree, not on the weights) from one update to the next and adds
+//! the newest level to it, where a walk chases a pointer per lineage and level back
+//! to where the lineages meet, over a thousand levels deep by the end of intel; the
+//! figures are the same bits.
 //!
 //! Every sum runs in a fixed order (particle order, then tile order), so the figures
 //! are bitwise identical whatever the number of threads.
@@ -72,7 +77,7 @@ use emslam_core::gaussian::{area_997, fit_gaussian_2d, gaussian_entropy_2d, gaus
 use emslam_core::grid::CellRect;
 use emslam_core::grid::tiles::{Tile, TileIndex};
 use emslam_core::information::{EntropyRegion, tile_entropy_bits};
-use emslam_core::{OccupancyGrid, normalize_angle};
+use emslam_core::{OccupancyGrid, Pose2, normalize_angle};
 
 use crate::filter::{Particle, Rbpf};
 use crate::trajectory::TrajectoryNode;
@@ -261,20 +266,27 @@ pub fn measure_particles(
     config: &UncertaintyConfig,
     keep_map: bool,
 ) -> Result<(StepMeasures, Option<ExpectedMap>), MeasureError> {
-    measure_from(particles, config, |grids, weights| {
-        if keep_map {
-            expected_map_with_summary(grids, weights).map(|(em, s)| (Some(em), s))
-        } else {
-            expected_map_summary(grids, weights).map(|s| (None, s))
-        }
-    })
+    measure_from(
+        particles,
+        config,
+        |grids, weights| {
+            if keep_map {
+                expected_map_with_summary(grids, weights).map(|(em, s)| (Some(em), s))
+            } else {
+                expected_map_summary(grids, weights).map(|s| (None, s))
+            }
+        },
+        |weights| path_entropy(particles, weights, config),
+    )
 }
 
 /// Every measure of one particle set after another, as a filter steps (what
 /// `emslam map` calls after every update): [`measure`] with its configuration
 /// checked once.
 ///
-/// It measures the expected map with the stateless pass
+/// It keeps the path entropy's walk from one update to the next (the same bits as a
+/// fresh walk; on intel's whole log the measures' CPU is 0.84 of [`measure`]'s on the
+/// same particle sets). It measures the expected map with the stateless pass
 /// ([`emslam_core::expected::expected_map_summary`]). Keeping block state from one
 /// step to the next was tried and dropped: every particle weight changes at every
 /// step, so every cell where the particles disagree is weighed again anyway, and the
@@ -301,6 +313,9 @@ pub fn measure_particles(
 /// ```
 pub struct Measurer {
     config: UncertaintyConfig,
+    /// The path walk of the last particle set measured, kept up to date a level at
+    /// a time ([`PathPlan::update`]).
+    plan: Option<PathPlan>,
 }
 
 impl Measurer {
@@ -310,7 +325,7 @@ impl Measurer {
     /// [`MeasureError::Config`] for a bad configuration.
     pub fn new(config: UncertaintyConfig) -> Result<Self, MeasureError> {
         config.validate()?;
-        Ok(Measurer { config })
+        Ok(Measurer { config, plan: None })
     }
 
     /// The configuration it measures with.
@@ -334,9 +349,18 @@ impl Measurer {
         &mut self,
         particles: &[Particle],
     ) -> Result<StepMeasures, MeasureError> {
-        measure_from(particles, &self.config, |grids, weights| {
-            expected_map_summary(grids, weights).map(|s| (None, s))
-        })
+        let Measurer { config, plan } = self;
+        measure_from(
+            particles,
+            config,
+            |grids, weights| expected_map_summary(grids, weights).map(|s| (None, s)),
+            |weights| {
+                let updated = PathPlan::update(plan.take(), particles, weights);
+                let path = updated.run(weights, config);
+                *plan = Some(updated);
+                path
+            },
+        )
         .map(|(m, _)| m)
     }
 }
@@ -344,11 +368,13 @@ impl Measurer {
 type EmPass = Result<(Option<ExpectedMap>, ExpectedMapSummary), ExpectedMapError>;
 
 /// The measures of a particle set, with its expected-map pass done by `em_pass`
-/// (on the grids and the normalised weights).
+/// (on the grids and the normalised weights) and its path entropies by `path_pass`
+/// (on the normalised weights).
 fn measure_from(
     particles: &[Particle],
     config: &UncertaintyConfig,
     em_pass: impl FnOnce(&[&OccupancyGrid], &[f64]) -> EmPass + Send,
+    path_pass: impl FnOnce(&[f64]) -> PathEntropy + Send,
 ) -> Result<(StepMeasures, Option<ExpectedMap>), MeasureError> {
     config.validate()?;
     if particles.is_empty() {
@@ -359,10 +385,7 @@ fn measure_from(
 
     let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
     // The path walk is serial; it runs beside the (parallel) expected-map pass.
-    let (em, path) = rayon::join(
-        || em_pass(&grids, &weights),
-        || path_entropy(particles, &weights, config),
-    );
+    let (em, path) = rayon::join(|| em_pass(&grids, &weights), || path_pass(&weights));
     let (em, summary) = em?;
     let em_info = summary.information;
     let map_term = match config.joint_map_region {
@@ -482,33 +505,31 @@ struct PathEntropy {
     updates: usize,
 }
 
-/// Entropies (x, y, θ) and (x, y), nats, of the poses of `nodes` with weights
-/// proportional to theirs (`total` is the sum of those weights), with the floors of
-/// `config`.
+/// Entropies (x, y, θ) and (x, y), nats, of `poses` with weights proportional to
+/// `weights` (`total` is their sum), with the floors of `config`.
 ///
-/// One pass of weighted moments about the first node's pose (deviations from it are
+/// One pass of weighted moments about the first pose (deviations from it are
 /// small, so the moments lose nothing to cancellation). Headings are unwrapped around
-/// the first node's heading (`wrap(θᵢ − θ₀)`, so a cloud straddling ±π is one cloud)
+/// the first heading (`wrap(θᵢ − θ₀)`, so a cloud straddling ±π is one cloud)
 /// and fitted as numbers: the maximum-likelihood Gaussian of the unwrapped values.
 /// For the spreads a filter has (far below π) this is the circular fit of
 /// [`emslam_core::gaussian::fit_pose_gaussian`] without its two trigonometric calls
 /// per pose, which dominated this walk.
 fn level_entropies(
-    nodes: &[(&TrajectoryNode, f64)],
+    poses: &[Pose2],
+    weights: &[f64],
     total: f64,
     config: &UncertaintyConfig,
 ) -> (f64, f64) {
-    let Some(&(first, _)) = nodes.first() else {
+    let Some(&origin) = poses.first() else {
         return (f64::NAN, f64::NAN);
     };
-    let origin = first.world_from_robot;
     // θ is scaled so that its floor becomes the position floor; the scaling's
     // Jacobian (ln scale) is taken out of the entropy below.
     let scale = config.path_min_std_m / config.min_angle_std_rad;
     let mut mean = [0.0f64; 3];
     let mut second = [[0.0f64; 3]; 3];
-    for &(n, w) in nodes {
-        let p = n.world_from_robot;
+    for (p, &w) in poses.iter().zip(weights) {
         let w = w / total;
         let d = [
             p.x - origin.x,
@@ -534,86 +555,247 @@ fn level_entropies(
     (pose, position)
 }
 
-/// The path entropies of the particles (eq. 12 at each update, averaged).
-///
-/// Walks back from the newest nodes one update at a time. At each level the
-/// particles are grouped by node (shared history is fitted once, with the summed
-/// weight); the nodes at the newest remaining update move to their parents, and
-/// nodes that reach the root leave the walk. When one node is left, the remaining
-/// levels hold one pose each, whose entropy is the floor's: they are counted, not
-/// fitted. The filter gives every particle one node per update, so level `u` holds
-/// every particle's pose at update `u`.
+/// The path entropies of the particles (eq. 12 at each update, averaged): the walk
+/// of [`PathPlan`], compiled and run at once.
 fn path_entropy(
     particles: &[Particle],
     weights: &[f64],
     config: &UncertaintyConfig,
 ) -> PathEntropy {
-    /// Adds `w` to `node`'s entry, appending it (first-appearance order, which
-    /// does not depend on addresses) if it is new.
-    fn push<'a>(
-        frontier: &mut Vec<(&'a TrajectoryNode, f64)>,
-        slot_of: &mut NodeSlots,
-        node: &'a TrajectoryNode,
-        w: f64,
-    ) {
-        let slot = *slot_of
-            .entry(node as *const TrajectoryNode)
-            .or_insert_with(|| {
-                frontier.push((node, 0.0));
-                frontier.len() - 1
-            });
-        frontier[slot].1 += w;
-    }
-    let mut frontier: Vec<(&TrajectoryNode, f64)> = Vec::with_capacity(particles.len());
-    let mut slot_of = NodeSlots::default();
-    for (p, &w) in particles.iter().zip(weights) {
-        // Zero-weight particles do not shape the fitted Gaussians.
-        if w > 0.0 {
-            push(&mut frontier, &mut slot_of, &p.node, w);
-        }
-    }
-    let (mut pose_sum, mut position_sum, mut updates) = (0.0, 0.0, 0usize);
-    let mut next: Vec<(&TrajectoryNode, f64)> = Vec::with_capacity(frontier.len());
-    while !frontier.is_empty() {
-        if let [(node, _)] = frontier[..] {
-            let (pose, position) = level_entropies(&[(node, 1.0)], 1.0, config);
-            let levels = std::iter::successors(Some(node), |n| n.parent.as_deref()).count();
-            pose_sum += levels as f64 * pose;
-            position_sum += levels as f64 * position;
-            updates += levels;
-            break;
-        }
-        // Nodes that have reached the root take their weight with them; the
-        // survivors' weights are renormalised.
-        let total: f64 = frontier.iter().map(|e| e.1).sum();
-        let (pose, position) = level_entropies(&frontier, total, config);
-        pose_sum += pose;
-        position_sum += position;
-        updates += 1;
-        let newest = frontier.iter().map(|e| e.0.update).max().unwrap_or(0);
-        slot_of.clear();
-        next.clear();
-        for &(node, w) in &frontier {
-            if node.update != newest {
-                push(&mut next, &mut slot_of, node, w);
-            } else if let Some(parent) = &node.parent {
-                // A parent that only this node holds (no other child, no particle)
-                // cannot meet another entry: no look-up needed. Between resamplings
-                // that is every parent.
-                if Arc::strong_count(parent) == 1 {
-                    next.push((parent, w));
+    PathPlan::build(particles, weights).run(weights, config)
+}
+
+/// "Reaches the root": a walk entry with no next level to go to.
+const LEAVES: usize = usize::MAX;
+
+/// How the path entropy walks the particles' history, compiled from the trajectory
+/// tree: which poses each level fits, and which entry of the next (older) level
+/// each entry's weight goes to. It depends on the tree alone (and on which
+/// particles carry weight), not on the weights, so a [`Measurer`] keeps it from
+/// one update to the next and only adds the newest level, where the walk itself
+/// chases a pointer per particle and level back to where the lineages meet (on
+/// intel over a thousand levels deep by the end of the log: a fifth of every
+/// measure's CPU).
+///
+/// The walk goes back from the newest nodes one update at a time. At each level the
+/// particles are grouped by node (shared history is fitted once, with the summed
+/// weight); the nodes at the newest remaining update move to their parents, and
+/// nodes that reach the root leave the walk. When one node is left, the remaining
+/// levels hold one pose each, whose entropy is the floor's: they are counted, not
+/// fitted. The filter gives every particle one node per update, so level `u` holds
+/// every particle's pose at update `u`. Entries are in order of first appearance
+/// (particle order, then the order of the entries they come from), which never
+/// depends on addresses; running the plan adds the same numbers in the same order
+/// as walking the tree, so a kept plan gives bitwise what a fresh one gives.
+struct PathPlan {
+    /// The newest level's nodes in walk order, held so that no other node can take
+    /// their addresses while the plan compares pointers with them.
+    newest: Vec<Arc<TrajectoryNode>>,
+    /// The entry of each particle in the newest level (`LEAVES` for a particle
+    /// without weight).
+    particle_entries: Vec<usize>,
+    /// Every fitted level's entries, oldest level first: the pose, and the entry of
+    /// the next older level that takes its weight (`LEAVES` if none).
+    entries: Vec<(Pose2, usize)>,
+    /// Where each level starts in `entries`, oldest level first.
+    starts: Vec<usize>,
+    /// The node left alone when the walk ends there, and how many levels it and its
+    /// ancestors count for.
+    tail: Option<(Pose2, usize)>,
+}
+
+impl PathPlan {
+    /// The newest level: the particles carrying weight grouped by node, in order of
+    /// first appearance, and each particle's entry in it.
+    fn newest_level(
+        particles: &[Particle],
+        weights: &[f64],
+    ) -> (Vec<Arc<TrajectoryNode>>, Vec<usize>) {
+        let mut nodes: Vec<Arc<TrajectoryNode>> = Vec::with_capacity(particles.len());
+        let mut slot_of = NodeSlots::default();
+        let entries = particles
+            .iter()
+            .zip(weights)
+            .map(|(p, &w)| {
+                // Zero-weight particles do not shape the fitted Gaussians.
+                if w > 0.0 {
+                    *slot_of.entry(Arc::as_ptr(&p.node)).or_insert_with(|| {
+                        nodes.push(Arc::clone(&p.node));
+                        nodes.len() - 1
+                    })
                 } else {
-                    push(&mut next, &mut slot_of, parent, w);
+                    LEAVES
                 }
+            })
+            .collect();
+        (nodes, entries)
+    }
+
+    /// One step of the walk from `level`: where each entry's weight goes in the
+    /// next level, and that level's nodes.
+    fn step<'a>(
+        level: &[&'a TrajectoryNode],
+        slot_of: &mut NodeSlots,
+    ) -> (Vec<usize>, Vec<&'a TrajectoryNode>) {
+        let newest = level.iter().map(|n| n.update).max().unwrap_or(0);
+        slot_of.clear();
+        let mut next: Vec<&TrajectoryNode> = Vec::with_capacity(level.len());
+        let mut slot = |node: &'a TrajectoryNode, next: &mut Vec<&'a TrajectoryNode>| {
+            *slot_of
+                .entry(node as *const TrajectoryNode)
+                .or_insert_with(|| {
+                    next.push(node);
+                    next.len() - 1
+                })
+        };
+        let destinations = level
+            .iter()
+            .map(|&node| {
+                if node.update != newest {
+                    slot(node, &mut next)
+                } else if let Some(parent) = &node.parent {
+                    // A parent that only this node holds (no other child, no particle)
+                    // cannot meet another entry: no look-up needed. Between
+                    // resamplings that is every parent.
+                    if Arc::strong_count(parent) == 1 {
+                        next.push(parent);
+                        next.len() - 1
+                    } else {
+                        slot(parent, &mut next)
+                    }
+                } else {
+                    LEAVES
+                }
+            })
+            .collect();
+        (destinations, next)
+    }
+
+    /// Compiles the walk from the particles' newest nodes.
+    fn build(particles: &[Particle], weights: &[f64]) -> Self {
+        let (newest, particle_entries) = Self::newest_level(particles, weights);
+        let mut levels: Vec<Vec<(Pose2, usize)>> = Vec::new();
+        let mut level: Vec<&TrajectoryNode> = newest.iter().map(|n| &**n).collect();
+        let mut slot_of = NodeSlots::default();
+        let mut tail = None;
+        while !level.is_empty() {
+            if let [node] = level[..] {
+                let count = std::iter::successors(Some(node), |n| n.parent.as_deref()).count();
+                tail = Some((node.world_from_robot, count));
+                break;
+            }
+            let (destinations, next) = Self::step(&level, &mut slot_of);
+            levels.push(
+                level
+                    .iter()
+                    .zip(destinations)
+                    .map(|(n, d)| (n.world_from_robot, d))
+                    .collect(),
+            );
+            level = next;
+        }
+        let mut plan = PathPlan {
+            newest,
+            particle_entries,
+            entries: Vec::with_capacity(levels.iter().map(Vec::len).sum()),
+            starts: Vec::with_capacity(levels.len()),
+            tail,
+        };
+        for level in levels.into_iter().rev() {
+            plan.starts.push(plan.entries.len());
+            plan.entries.extend(level);
+        }
+        plan
+    }
+
+    /// The plan for `particles`, this one brought up to date where it can be: kept
+    /// as it is when their newest level is the one it starts from, given one more
+    /// level when their newest nodes step onto it, compiled afresh otherwise (after a
+    /// resampling, say).
+    fn update(plan: Option<Self>, particles: &[Particle], weights: &[f64]) -> Self {
+        let Some(mut plan) = plan else {
+            return Self::build(particles, weights);
+        };
+        let (newest, particle_entries) = Self::newest_level(particles, weights);
+        let same = |a: &[Arc<TrajectoryNode>], b: &[&TrajectoryNode]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| std::ptr::eq(&**x, *y))
+        };
+        let level: Vec<&TrajectoryNode> = newest.iter().map(|n| &**n).collect();
+        if same(&plan.newest, &level) {
+            plan.particle_entries = particle_entries;
+            return plan;
+        }
+        if level.len() < 2 {
+            return Self::build(particles, weights);
+        }
+        let (destinations, next) = Self::step(&level, &mut NodeSlots::default());
+        if !same(&plan.newest, &next) {
+            return Self::build(particles, weights);
+        }
+        plan.starts.push(plan.entries.len());
+        plan.entries.extend(
+            level
+                .iter()
+                .zip(destinations)
+                .map(|(n, d)| (n.world_from_robot, d)),
+        );
+        plan.newest = newest;
+        plan.particle_entries = particle_entries;
+        plan
+    }
+
+    /// The path entropies with these weights (one per particle, as built).
+    fn run(&self, weights: &[f64], config: &UncertaintyConfig) -> PathEntropy {
+        let (mut pose_sum, mut position_sum, mut updates) = (0.0, 0.0, 0usize);
+        let mut level_weights = vec![0.0f64; self.newest.len()];
+        for (&entry, &w) in self.particle_entries.iter().zip(weights) {
+            if entry != LEAVES {
+                level_weights[entry] += w;
             }
         }
-        std::mem::swap(&mut frontier, &mut next);
-    }
-    let n = updates.max(1) as f64;
-    PathEntropy {
-        pose_nats: pose_sum / n,
-        position_nats: position_sum / n,
-        updates,
+        let mut poses: Vec<Pose2> = Vec::with_capacity(self.newest.len());
+        let mut next_weights: Vec<f64> = Vec::with_capacity(self.newest.len());
+        for (level, &start) in self.starts.iter().enumerate().rev() {
+            let end = self
+                .starts
+                .get(level + 1)
+                .copied()
+                .unwrap_or(self.entries.len());
+            let entries = &self.entries[start..end];
+            poses.clear();
+            poses.extend(entries.iter().map(|e| e.0));
+            // Nodes that have reached the root take their weight with them; the
+            // survivors' weights are renormalised.
+            let total: f64 = level_weights.iter().sum();
+            let (pose, position) = level_entropies(&poses, &level_weights, total, config);
+            pose_sum += pose;
+            position_sum += position;
+            updates += 1;
+            let next_len = match level.checked_sub(1) {
+                Some(older) => start - self.starts[older],
+                None => usize::from(self.tail.is_some()),
+            };
+            next_weights.clear();
+            next_weights.resize(next_len, 0.0);
+            for (&(_, to), &w) in entries.iter().zip(&level_weights) {
+                if to != LEAVES {
+                    next_weights[to] += w;
+                }
+            }
+            std::mem::swap(&mut level_weights, &mut next_weights);
+        }
+        if let Some((pose, count)) = self.tail {
+            let (pose, position) = level_entropies(&[pose], &[1.0], 1.0, config);
+            pose_sum += count as f64 * pose;
+            position_sum += count as f64 * position;
+            updates += count;
+        }
+        let n = updates.max(1) as f64;
+        PathEntropy {
+            pose_nats: pose_sum / n,
+            position_nats: position_sum / n,
+            updates,
+        }
     }
 }
 
@@ -871,6 +1053,71 @@ mod tests {
         let spread_pose = (TAU * E).ln() + 0.5 * ((TAU * E).ln() + (1e-6f64).ln());
         let expected = (10.0 * pose_floor() + spread_pose) / 11.0;
         assert!((m.path_entropy_nats - expected).abs() < 1e-9);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+        /// A measurer keeps the path walk from one update to the next; it must give
+        /// bit for bit what a walk of the tree gives, through resamplings (lineages
+        /// dying and splitting), weights that drop to zero, updates it is not asked
+        /// to measure, and particle sets measured twice.
+        #[test]
+        fn a_kept_path_walk_gives_what_a_fresh_walk_gives(
+            particles in 2..7usize,
+            resample_every in 2..9usize,
+            seed in proptest::prelude::any::<u64>(),
+        ) {
+            let g = room();
+            let mut state = seed | 1;
+            let mut next = move || {
+                // xorshift64: any varied sequence will do.
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state
+            };
+            let config = UncertaintyConfig::default();
+            let mut measurer = Measurer::new(config).unwrap();
+            let mut nodes: Vec<Arc<TrajectoryNode>> = vec![root(); particles];
+            for update in 1..120 {
+                if update % resample_every == 0 {
+                    let old = nodes.clone();
+                    for n in &mut nodes {
+                        *n = Arc::clone(&old[next() as usize % particles]);
+                    }
+                }
+                for n in &mut nodes {
+                    let r = next();
+                    let pose = Pose2::new(
+                        update as f64 * 0.1 + (r % 1000) as f64 * 1e-5,
+                        ((r >> 10) % 1000) as f64 * 1e-5,
+                        ((r >> 20) % 1000) as f64 * 1e-5,
+                    );
+                    *n = TrajectoryNode::child_of(Some(Arc::clone(n)), pose, update);
+                }
+                let ps: Vec<Particle> = nodes
+                    .iter()
+                    .enumerate()
+                    .map(|(i, n)| {
+                        let r = next();
+                        // Now and then a particle without weight (exp(−∞) = 0).
+                        let lw = if i > 0 && r % 5 == 0 { f64::NEG_INFINITY } else { -(((r >> 8) % 7) as f64) };
+                        particle(g.clone(), Arc::clone(n), lw)
+                    })
+                    .collect();
+                if next() % 4 == 0 {
+                    continue;
+                }
+                for _ in 0..1 + next() % 2 {
+                    let kept = measurer.measure_particles(&ps).unwrap();
+                    let (fresh, _) = measure_particles(&ps, &config, false).unwrap();
+                    proptest::prop_assert_eq!(kept.path_entropy_nats.to_bits(), fresh.path_entropy_nats.to_bits());
+                    proptest::prop_assert_eq!(kept.path_entropy_xy_nats.to_bits(), fresh.path_entropy_xy_nats.to_bits());
+                    proptest::prop_assert_eq!(kept.path_updates, fresh.path_updates);
+                    proptest::prop_assert_eq!(kept.joint_entropy_nats.to_bits(), fresh.joint_entropy_nats.to_bits());
+                }
+            }
+        }
     }
 
     #[test]

@@ -709,9 +709,10 @@ impl PathPlan {
     }
 
     /// The plan for `particles`, this one brought up to date where it can be: kept
-    /// as it is when their newest level is the one it starts from, given one more
-    /// level when their newest nodes step onto it, compiled afresh otherwise (after a
-    /// resampling, say).
+    /// as it is when their newest level is the one it starts from, given the levels
+    /// in between when their walk steps onto that level (one per update, or more
+    /// when updates went unmeasured, `--metrics-every K`), compiled afresh otherwise
+    /// (after a resampling, say).
     fn update(plan: Option<Self>, particles: &[Particle], weights: &[f64]) -> Self {
         let Some(mut plan) = plan else {
             return Self::build(particles, weights);
@@ -720,25 +721,31 @@ impl PathPlan {
         let same = |a: &[Arc<TrajectoryNode>], b: &[&TrajectoryNode]| {
             a.len() == b.len() && a.iter().zip(b).all(|(x, y)| std::ptr::eq(&**x, *y))
         };
-        let level: Vec<&TrajectoryNode> = newest.iter().map(|n| &**n).collect();
-        if same(&plan.newest, &level) {
-            plan.particle_entries = particle_entries;
-            return plan;
+        // Each step moves the level's newest nodes back one update, so once the walk
+        // is no newer than the plan's level without being it, it never will be.
+        let planned = plan.newest.iter().map(|n| n.update).max();
+        let mut level: Vec<&TrajectoryNode> = newest.iter().map(|n| &**n).collect();
+        let mut added: Vec<Vec<(Pose2, usize)>> = Vec::new();
+        let mut slot_of = NodeSlots::default();
+        while !same(&plan.newest, &level) {
+            let behind = level.iter().map(|n| n.update).max() <= planned;
+            if level.len() < 2 || behind {
+                return Self::build(particles, weights);
+            }
+            let (destinations, next) = Self::step(&level, &mut slot_of);
+            added.push(
+                level
+                    .iter()
+                    .zip(destinations)
+                    .map(|(n, d)| (n.world_from_robot, d))
+                    .collect(),
+            );
+            level = next;
         }
-        if level.len() < 2 {
-            return Self::build(particles, weights);
+        for level in added.into_iter().rev() {
+            plan.starts.push(plan.entries.len());
+            plan.entries.extend(level);
         }
-        let (destinations, next) = Self::step(&level, &mut NodeSlots::default());
-        if !same(&plan.newest, &next) {
-            return Self::build(particles, weights);
-        }
-        plan.starts.push(plan.entries.len());
-        plan.entries.extend(
-            level
-                .iter()
-                .zip(destinations)
-                .map(|(n, d)| (n.world_from_robot, d)),
-        );
         plan.newest = newest;
         plan.particle_entries = particle_entries;
         plan

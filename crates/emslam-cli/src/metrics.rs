@@ -56,8 +56,8 @@ pub struct MetricsRecorder {
     every: usize,
     snapshots: usize,
     config: UncertaintyConfig,
-    /// Measures each recorded update (its configuration checked once; it keeps
-    /// nothing from one update to the next).
+    /// Measures each recorded update (its configuration checked once; it keeps the
+    /// path entropy's walk from one update to the next, the same bits as a fresh one).
     measurer: Measurer,
     detectors: LoopClosureDetectors,
     rows: Vec<Row>,

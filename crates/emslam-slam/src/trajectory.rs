@@ -11,7 +11,8 @@ use emslam_core::Pose2;
 pub struct TrajectoryNode {
     /// Corrected robot pose at this update.
     pub world_from_robot: Pose2,
-    /// Index of the filter update (0 = the first scan).
+    /// Index of the filter update (0 = the first scan); later than the parent's
+    /// (the filter's nodes always are: the path entropy's walk relies on it).
     pub update: usize,
     /// The node of the previous update, `None` at the root.
     pub parent: Option<Arc<TrajectoryNode>>,
@@ -24,6 +25,10 @@ impl TrajectoryNode {
         world_from_robot: Pose2,
         update: usize,
     ) -> Arc<Self> {
+        debug_assert!(
+            parent.as_ref().is_none_or(|p| p.update < update),
+            "a node's update must be later than its parent's"
+        );
         Arc::new(TrajectoryNode {
             world_from_robot,
             update,

@@ -54,7 +54,8 @@
 //! single pose, whose floored entropy is a constant. [`measure`] caches nothing
 //! across steps, so its figures depend only on the particle set. A [`Measurer`]
 //! keeps the walk's plan (which poses each level fits, where each weight goes; it
-//! depends on the tree, not on the weights) from one update to the next and adds
+//! depends on the tree and on which particles carry weight, not on the weights'
+//! values) from one update to the next and adds
 //! the newest level to it, where a walk chases a pointer per lineage and level back
 //! to where the lineages meet, over a thousand levels deep by the end of intel; the
 //! figures are the same bits.
@@ -565,7 +566,8 @@ fn path_entropy(
     PathPlan::build(particles, weights).run(weights, config)
 }
 
-/// "Reaches the root": a walk entry with no next level to go to.
+/// An entry whose weight goes nowhere: a node that reached the root, or a particle
+/// without weight.
 const LEAVES: usize = usize::MAX;
 
 /// How the path entropy walks the particles' history, compiled from the trajectory
@@ -585,8 +587,12 @@ const LEAVES: usize = usize::MAX;
 /// fitted. The filter gives every particle one node per update, so level `u` holds
 /// every particle's pose at update `u`. Entries are in order of first appearance
 /// (particle order, then the order of the entries they come from), which never
-/// depends on addresses; running the plan adds the same numbers in the same order
-/// as walking the tree, so a kept plan gives bitwise what a fresh one gives.
+/// depends on addresses. Running a plan adds the same numbers in the same order as
+/// walking the tree; a kept plan is the plan a fresh compile would give, because the
+/// walk from a level depends on that level alone and the tree never changes under
+/// it (the plan holds its newest nodes, so none of them or their ancestors can be
+/// freed or mutated). Both rest on the trees being the filter's: every node's update
+/// is later than its parent's ([`TrajectoryNode::update`]).
 struct PathPlan {
     /// The newest level's nodes in walk order, held so that no other node can take
     /// their addresses while the plan compares pointers with them.
@@ -656,7 +662,8 @@ impl PathPlan {
                 } else if let Some(parent) = &node.parent {
                     // A parent that only this node holds (no other child, no particle)
                     // cannot meet another entry: no look-up needed. Between
-                    // resamplings that is every parent.
+                    // resamplings that is every parent, except where a kept plan
+                    // holds it too (its newest level).
                     if Arc::strong_count(parent) == 1 {
                         next.push(parent);
                         next.len() - 1
@@ -1062,22 +1069,137 @@ mod tests {
         assert!((m.path_entropy_nats - expected).abs() < 1e-9);
     }
 
+    /// The path walk as it was before it was compiled into a [`PathPlan`] (a9d3e32,
+    /// verbatim): the oracle that kept and fresh plans must equal, bit for bit.
+    /// Its `level_entropies`.
+    fn old_level_entropies(
+        nodes: &[(&TrajectoryNode, f64)],
+        total: f64,
+        config: &UncertaintyConfig,
+    ) -> (f64, f64) {
+        let Some(&(first, _)) = nodes.first() else {
+            return (f64::NAN, f64::NAN);
+        };
+        let origin = first.world_from_robot;
+        let scale = config.path_min_std_m / config.min_angle_std_rad;
+        let mut mean = [0.0f64; 3];
+        let mut second = [[0.0f64; 3]; 3];
+        for &(n, w) in nodes {
+            let p = n.world_from_robot;
+            let w = w / total;
+            let d = [
+                p.x - origin.x,
+                p.y - origin.y,
+                scale * normalize_angle(p.theta - origin.theta),
+            ];
+            for r in 0..3 {
+                mean[r] += w * d[r];
+                for k in 0..3 {
+                    second[r][k] += w * d[r] * d[k];
+                }
+            }
+        }
+        let mut cov = [[0.0f64; 3]; 3];
+        for r in 0..3 {
+            for k in 0..3 {
+                cov[r][k] = second[r][k] - mean[r] * mean[k];
+            }
+        }
+        let floor = config.path_min_std_m;
+        let pose = gaussian_entropy_3d(&cov, floor) - scale.ln();
+        let position =
+            gaussian_entropy_2d(&[[cov[0][0], cov[0][1]], [cov[1][0], cov[1][1]]], floor);
+        (pose, position)
+    }
+
+    /// The walk itself (see [`old_level_entropies`]).
+    fn old_path_entropy(
+        particles: &[Particle],
+        weights: &[f64],
+        config: &UncertaintyConfig,
+    ) -> PathEntropy {
+        fn push<'a>(
+            frontier: &mut Vec<(&'a TrajectoryNode, f64)>,
+            slot_of: &mut NodeSlots,
+            node: &'a TrajectoryNode,
+            w: f64,
+        ) {
+            let slot = *slot_of
+                .entry(node as *const TrajectoryNode)
+                .or_insert_with(|| {
+                    frontier.push((node, 0.0));
+                    frontier.len() - 1
+                });
+            frontier[slot].1 += w;
+        }
+        let mut frontier: Vec<(&TrajectoryNode, f64)> = Vec::with_capacity(particles.len());
+        let mut slot_of = NodeSlots::default();
+        for (p, &w) in particles.iter().zip(weights) {
+            if w > 0.0 {
+                push(&mut frontier, &mut slot_of, &p.node, w);
+            }
+        }
+        let (mut pose_sum, mut position_sum, mut updates) = (0.0, 0.0, 0usize);
+        let mut next: Vec<(&TrajectoryNode, f64)> = Vec::with_capacity(frontier.len());
+        while !frontier.is_empty() {
+            if let [(node, _)] = frontier[..] {
+                let (pose, position) = old_level_entropies(&[(node, 1.0)], 1.0, config);
+                let levels = std::iter::successors(Some(node), |n| n.parent.as_deref()).count();
+                pose_sum += levels as f64 * pose;
+                position_sum += levels as f64 * position;
+                updates += levels;
+                break;
+            }
+            let total: f64 = frontier.iter().map(|e| e.1).sum();
+            let (pose, position) = old_level_entropies(&frontier, total, config);
+            pose_sum += pose;
+            position_sum += position;
+            updates += 1;
+            let newest = frontier.iter().map(|e| e.0.update).max().unwrap_or(0);
+            slot_of.clear();
+            next.clear();
+            for &(node, w) in &frontier {
+                if node.update != newest {
+                    push(&mut next, &mut slot_of, node, w);
+                } else if let Some(parent) = &node.parent {
+                    if Arc::strong_count(parent) == 1 {
+                        next.push((parent, w));
+                    } else {
+                        push(&mut next, &mut slot_of, parent, w);
+                    }
+                }
+            }
+            std::mem::swap(&mut frontier, &mut next);
+        }
+        let n = updates.max(1) as f64;
+        PathEntropy {
+            pose_nats: pose_sum / n,
+            position_nats: position_sum / n,
+            updates,
+        }
+    }
+
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
-        /// A measurer keeps the path walk from one update to the next; it must give
-        /// bit for bit what a walk of the tree gives, through resamplings (lineages
-        /// dying and splitting), weights that drop to zero, updates it is not asked
-        /// to measure, and particle sets measured twice.
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
+        /// A measurer keeps the path walk from one update to the next; kept and fresh
+        /// plans must give bit for bit what the tree walk gives, on forests of every
+        /// shape the filter's trees can take (several roots, nodes that wait a level,
+        /// lineages ending at a root while others go on, shared nodes, headings near
+        /// ±π), through resamplings that change the particle count, zero weights,
+        /// updates left unmeasured, particle sets measured twice.
         #[test]
-        fn a_kept_path_walk_gives_what_a_fresh_walk_gives(
-            particles in 2..7usize,
-            resample_every in 2..9usize,
+        fn kept_and_fresh_path_walks_give_what_the_tree_walk_gives(
+            particles in 1..8usize,
             seed in proptest::prelude::any::<u64>(),
+            p_stale in 0..40u64,
+            p_newroot in 0..15u64,
+            p_resample in 0..40u64,
+            p_zero in 0..40u64,
+            skip in 0..4u64,
         ) {
             let g = room();
             let mut state = seed | 1;
             let mut next = move || {
-                // xorshift64: any varied sequence will do.
                 state ^= state << 13;
                 state ^= state >> 7;
                 state ^= state << 17;
@@ -1085,43 +1207,56 @@ mod tests {
             };
             let config = UncertaintyConfig::default();
             let mut measurer = Measurer::new(config).unwrap();
-            let mut nodes: Vec<Arc<TrajectoryNode>> = vec![root(); particles];
-            for update in 1..120 {
-                if update % resample_every == 0 {
+            let mut nodes: Vec<Arc<TrajectoryNode>> = (0..particles).map(|i| {
+                if i % 2 == 0 { root() } else { TrajectoryNode::child_of(None, Pose2::new(0.5, 0.0, 0.0), 0) }
+            }).collect();
+            let mut update = 0usize;
+            for _ in 1..100 {
+                update += 1 + (next() % 4 == 0 && skip > 0) as usize * (next() % (skip + 1)) as usize;
+                if next() % 100 < p_resample {
                     let old = nodes.clone();
-                    for n in &mut nodes {
-                        *n = Arc::clone(&old[next() as usize % particles]);
-                    }
+                    let mut idx: Vec<usize> = (0..nodes.len()).map(|_| next() as usize % old.len()).collect();
+                    if next() % 2 == 0 { idx.sort(); }
+                    if next() % 5 == 0 { idx.push(next() as usize % old.len()); }
+                    if idx.len() > 1 && next() % 5 == 0 { idx.pop(); }
+                    nodes = idx.iter().map(|&i| Arc::clone(&old[i])).collect();
                 }
                 for n in &mut nodes {
                     let r = next();
+                    if r % 100 < p_stale {
+                        continue; // this particle's node waits
+                    }
                     let pose = Pose2::new(
-                        update as f64 * 0.1 + (r % 1000) as f64 * 1e-5,
-                        ((r >> 10) % 1000) as f64 * 1e-5,
-                        ((r >> 20) % 1000) as f64 * 1e-5,
+                        update as f64 * 0.1 + (r % 1000) as f64 * 1e-4,
+                        ((r >> 10) % 1000) as f64 * 1e-4,
+                        ((r >> 20) % 1000) as f64 * 1e-3 + if (r >> 40) % 7 == 0 { 3.1 } else { 0.0 },
                     );
-                    *n = TrajectoryNode::child_of(Some(Arc::clone(n)), pose, update);
+                    let parent = if (r >> 32) % 100 < p_newroot { None } else { Some(Arc::clone(n)) };
+                    *n = TrajectoryNode::child_of(parent, pose, update);
                 }
                 let ps: Vec<Particle> = nodes
                     .iter()
                     .enumerate()
                     .map(|(i, n)| {
                         let r = next();
-                        // Now and then a particle without weight (exp(−∞) = 0).
-                        let lw = if i > 0 && r % 5 == 0 { f64::NEG_INFINITY } else { -(((r >> 8) % 7) as f64) };
+                        let lw = if i > 0 && r % 100 < p_zero { f64::NEG_INFINITY } else { -(((r >> 8) % 7) as f64) };
                         particle(g.clone(), Arc::clone(n), lw)
                     })
                     .collect();
-                if next() % 4 == 0 {
+                if next() % 6 == 0 {
                     continue;
                 }
                 for _ in 0..1 + next() % 2 {
+                    let raw: Vec<f64> = ps.iter().map(|p| p.log_weight.exp()).collect();
+                    let w = normalized_weights(&raw, ps.len()).unwrap();
+                    let o = old_path_entropy(&ps, &w, &config);
                     let kept = measurer.measure_particles(&ps).unwrap();
                     let (fresh, _) = measure_particles(&ps, &config, false).unwrap();
-                    proptest::prop_assert_eq!(kept.path_entropy_nats.to_bits(), fresh.path_entropy_nats.to_bits());
-                    proptest::prop_assert_eq!(kept.path_entropy_xy_nats.to_bits(), fresh.path_entropy_xy_nats.to_bits());
-                    proptest::prop_assert_eq!(kept.path_updates, fresh.path_updates);
-                    proptest::prop_assert_eq!(kept.joint_entropy_nats.to_bits(), fresh.joint_entropy_nats.to_bits());
+                    for m in [kept, fresh] {
+                        proptest::prop_assert_eq!(m.path_entropy_nats.to_bits(), o.pose_nats.to_bits());
+                        proptest::prop_assert_eq!(m.path_entropy_xy_nats.to_bits(), o.position_nats.to_bits());
+                        proptest::prop_assert_eq!(m.path_updates, o.updates);
+                    }
                 }
             }
         }

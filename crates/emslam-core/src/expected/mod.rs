@@ -793,8 +793,9 @@ fn expected_tile_kernel(
             }
         }
     }
-    // Each tile's information sum sits in the cache line after its cells, which
-    // the hardware brings in as the cells stream past; asked for before them, each
+    // Each tile's information sum sits just after its cells (`Tile` is laid out in
+    // declaration order), which the hardware brings in as the cells stream past;
+    // asked for before them, each
     // tile started with a miss (fr-clinic and intel, first 500 and 1 000 updates:
     // 0.98 of the pass's CPU, the same bits).
     let particle_information_bits = weighted_information_bits(groups);

@@ -107,6 +107,10 @@ pub struct TileSummary {
 
 /// A square block of `TILE_SIDE × TILE_SIDE` cells, row-major, with its
 /// [`TileSummary`] once computed.
+// In declaration order (`repr(C)`), so the information sum sits just after the
+// cells, in the cache line their stream brings in, where the expected-map pass reads
+// it ([`crate::expected`]).
+#[repr(C)]
 pub struct Tile {
     cells: [LogOdds; TILE_CELLS],
     /// Valid for the current `cells`: emptied by every write ([`Tile::set`],

@@ -574,10 +574,11 @@ const LEAVES: usize = usize::MAX;
 /// tree: which poses each level fits, and which entry of the next (older) level
 /// each entry's weight goes to. It depends on the tree alone (and on which
 /// particles carry weight), not on the weights, so a [`Measurer`] keeps it from
-/// one update to the next and only adds the newest level, where the walk itself
-/// chases a pointer per particle and level back to where the lineages meet (on
-/// intel over a thousand levels deep by the end of the log: a fifth of every
-/// measure's CPU).
+/// one measure to the next and only adds the levels since, where the walk itself
+/// chases a pointer per lineage and level back to where the lineages meet (on
+/// intel over a thousand levels deep by the end of the log: a fifth of the
+/// measures' CPU over the whole log). It costs 32 bytes per lineage and level back
+/// to that point, beside the tree's own nodes.
 ///
 /// The walk goes back from the newest nodes one update at a time. At each level the
 /// particles are grouped by node (shared history is fitted once, with the summed

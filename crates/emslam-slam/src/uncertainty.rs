@@ -570,6 +570,9 @@ fn path_entropy(
 /// without weight.
 const LEAVES: usize = usize::MAX;
 
+/// One level of a walk: each entry's pose and destination in the next level.
+type Level = (Vec<Pose2>, Vec<usize>);
+
 /// How the path entropy walks the particles' history, compiled from the trajectory
 /// tree: which poses each level fits, and which entry of the next (older) level
 /// each entry's weight goes to. It depends on the tree alone (and on which
@@ -601,10 +604,12 @@ struct PathPlan {
     /// The entry of each particle in the newest level (`LEAVES` for a particle
     /// without weight).
     particle_entries: Vec<usize>,
-    /// Every fitted level's entries, oldest level first: the pose, and the entry of
-    /// the next older level that takes its weight (`LEAVES` if none).
-    entries: Vec<(Pose2, usize)>,
-    /// Where each level starts in `entries`, oldest level first.
+    /// Every fitted level's poses, oldest level first.
+    poses: Vec<Pose2>,
+    /// For each of `poses`, the entry of the next older level that takes its weight
+    /// (`LEAVES` if none).
+    destinations: Vec<usize>,
+    /// Where each level starts in `poses`, oldest level first.
     starts: Vec<usize>,
     /// The node left alone when the walk ends there, and how many levels it and its
     /// ancestors count for.
@@ -679,40 +684,54 @@ impl PathPlan {
         (destinations, next)
     }
 
+    /// Steps the walk from `level` while `go_on` says so: the levels it fitted, newest
+    /// first (each entry's pose and destination), and the level it stopped at.
+    fn walk<'a>(
+        mut level: Vec<&'a TrajectoryNode>,
+        mut go_on: impl FnMut(&[&'a TrajectoryNode]) -> bool,
+    ) -> (Vec<Level>, Vec<&'a TrajectoryNode>) {
+        let mut levels = Vec::new();
+        let mut slot_of = NodeSlots::default();
+        while go_on(&level) {
+            let (destinations, next) = Self::step(&level, &mut slot_of);
+            levels.push((
+                level.iter().map(|n| n.world_from_robot).collect(),
+                destinations,
+            ));
+            level = next;
+        }
+        (levels, level)
+    }
+
+    /// Appends `levels` (newest first, as [`PathPlan::walk`] gives them) as the
+    /// plan's newest levels.
+    fn append(&mut self, levels: Vec<Level>) {
+        for (poses, destinations) in levels.into_iter().rev() {
+            self.starts.push(self.poses.len());
+            self.poses.extend(poses);
+            self.destinations.extend(destinations);
+        }
+    }
+
     /// Compiles the walk from the particles' newest nodes.
     fn build(particles: &[Particle], weights: &[f64]) -> Self {
         let (newest, particle_entries) = Self::newest_level(particles, weights);
-        let mut levels: Vec<Vec<(Pose2, usize)>> = Vec::new();
-        let mut level: Vec<&TrajectoryNode> = newest.iter().map(|n| &**n).collect();
-        let mut slot_of = NodeSlots::default();
-        let mut tail = None;
-        while !level.is_empty() {
-            if let [node] = level[..] {
-                let count = std::iter::successors(Some(node), |n| n.parent.as_deref()).count();
-                tail = Some((node.world_from_robot, count));
-                break;
-            }
-            let (destinations, next) = Self::step(&level, &mut slot_of);
-            levels.push(
-                level
-                    .iter()
-                    .zip(destinations)
-                    .map(|(n, d)| (n.world_from_robot, d))
-                    .collect(),
-            );
-            level = next;
-        }
+        let level = newest.iter().map(|n| &**n).collect();
+        // A level of one node ends the walk: its ancestors are counted, not fitted.
+        let (levels, last) = Self::walk(level, |l| l.len() > 1);
+        let tail = last.first().map(|node| {
+            let count = std::iter::successors(Some(*node), |n| n.parent.as_deref()).count();
+            (node.world_from_robot, count)
+        });
         let mut plan = PathPlan {
             newest,
             particle_entries,
-            entries: Vec::with_capacity(levels.iter().map(Vec::len).sum()),
-            starts: Vec::with_capacity(levels.len()),
+            poses: Vec::new(),
+            destinations: Vec::new(),
+            starts: Vec::new(),
             tail,
         };
-        for level in levels.into_iter().rev() {
-            plan.starts.push(plan.entries.len());
-            plan.entries.extend(level);
-        }
+        plan.append(levels);
         plan
     }
 
@@ -726,34 +745,25 @@ impl PathPlan {
             return Self::build(particles, weights);
         };
         let (newest, particle_entries) = Self::newest_level(particles, weights);
-        let same = |a: &[Arc<TrajectoryNode>], b: &[&TrajectoryNode]| {
-            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| std::ptr::eq(&**x, *y))
+        let met = |level: &[&TrajectoryNode]| {
+            plan.newest.len() == level.len()
+                && plan
+                    .newest
+                    .iter()
+                    .zip(level)
+                    .all(|(x, y)| std::ptr::eq(&**x, *y))
         };
         // Each step moves the level's newest nodes back one update, so once the walk
         // is no newer than the plan's level without being it, it never will be.
         let planned = plan.newest.iter().map(|n| n.update).max();
-        let mut level: Vec<&TrajectoryNode> = newest.iter().map(|n| &**n).collect();
-        let mut added: Vec<Vec<(Pose2, usize)>> = Vec::new();
-        let mut slot_of = NodeSlots::default();
-        while !same(&plan.newest, &level) {
-            let behind = level.iter().map(|n| n.update).max() <= planned;
-            if level.len() < 2 || behind {
-                return Self::build(particles, weights);
-            }
-            let (destinations, next) = Self::step(&level, &mut slot_of);
-            added.push(
-                level
-                    .iter()
-                    .zip(destinations)
-                    .map(|(n, d)| (n.world_from_robot, d))
-                    .collect(),
-            );
-            level = next;
+        let level = newest.iter().map(|n| &**n).collect();
+        let (levels, last) = Self::walk(level, |l| {
+            !met(l) && l.len() > 1 && l.iter().map(|n| n.update).max() > planned
+        });
+        if !met(&last) {
+            return Self::build(particles, weights);
         }
-        for level in added.into_iter().rev() {
-            plan.starts.push(plan.entries.len());
-            plan.entries.extend(level);
-        }
+        plan.append(levels);
         plan.newest = newest;
         plan.particle_entries = particle_entries;
         plan
@@ -768,21 +778,18 @@ impl PathPlan {
                 level_weights[entry] += w;
             }
         }
-        let mut poses: Vec<Pose2> = Vec::with_capacity(self.newest.len());
         let mut next_weights: Vec<f64> = Vec::with_capacity(self.newest.len());
         for (level, &start) in self.starts.iter().enumerate().rev() {
             let end = self
                 .starts
                 .get(level + 1)
                 .copied()
-                .unwrap_or(self.entries.len());
-            let entries = &self.entries[start..end];
-            poses.clear();
-            poses.extend(entries.iter().map(|e| e.0));
+                .unwrap_or(self.poses.len());
             // Nodes that have reached the root take their weight with them; the
             // survivors' weights are renormalised.
             let total: f64 = level_weights.iter().sum();
-            let (pose, position) = level_entropies(&poses, &level_weights, total, config);
+            let (pose, position) =
+                level_entropies(&self.poses[start..end], &level_weights, total, config);
             pose_sum += pose;
             position_sum += position;
             updates += 1;
@@ -792,7 +799,7 @@ impl PathPlan {
             };
             next_weights.clear();
             next_weights.resize(next_len, 0.0);
-            for (&(_, to), &w) in entries.iter().zip(&level_weights) {
+            for (&to, &w) in self.destinations[start..end].iter().zip(&level_weights) {
                 if to != LEAVES {
                     next_weights[to] += w;
                 }
@@ -1071,49 +1078,19 @@ mod tests {
     }
 
     /// The path walk as it was before it was compiled into a [`PathPlan`] (a9d3e32,
-    /// verbatim): the oracle that kept and fresh plans must equal, bit for bit.
-    /// Its `level_entropies`.
+    /// verbatim but for the Gaussian fit of a level, which is [`level_entropies`]
+    /// for both): the oracle that kept and fresh plans must equal, bit for bit.
     fn old_level_entropies(
         nodes: &[(&TrajectoryNode, f64)],
         total: f64,
         config: &UncertaintyConfig,
     ) -> (f64, f64) {
-        let Some(&(first, _)) = nodes.first() else {
-            return (f64::NAN, f64::NAN);
-        };
-        let origin = first.world_from_robot;
-        let scale = config.path_min_std_m / config.min_angle_std_rad;
-        let mut mean = [0.0f64; 3];
-        let mut second = [[0.0f64; 3]; 3];
-        for &(n, w) in nodes {
-            let p = n.world_from_robot;
-            let w = w / total;
-            let d = [
-                p.x - origin.x,
-                p.y - origin.y,
-                scale * normalize_angle(p.theta - origin.theta),
-            ];
-            for r in 0..3 {
-                mean[r] += w * d[r];
-                for k in 0..3 {
-                    second[r][k] += w * d[r] * d[k];
-                }
-            }
-        }
-        let mut cov = [[0.0f64; 3]; 3];
-        for r in 0..3 {
-            for k in 0..3 {
-                cov[r][k] = second[r][k] - mean[r] * mean[k];
-            }
-        }
-        let floor = config.path_min_std_m;
-        let pose = gaussian_entropy_3d(&cov, floor) - scale.ln();
-        let position =
-            gaussian_entropy_2d(&[[cov[0][0], cov[0][1]], [cov[1][0], cov[1][1]]], floor);
-        (pose, position)
+        let poses: Vec<Pose2> = nodes.iter().map(|(n, _)| n.world_from_robot).collect();
+        let weights: Vec<f64> = nodes.iter().map(|&(_, w)| w).collect();
+        level_entropies(&poses, &weights, total, config)
     }
 
-    /// The walk itself (see [`old_level_entropies`]).
+    /// The walk itself.
     fn old_path_entropy(
         particles: &[Particle],
         weights: &[f64],

@@ -795,9 +795,8 @@ fn expected_tile_kernel(
     }
     // Each tile's information sum sits just after its cells (`Tile` is laid out in
     // declaration order), which the hardware brings in as the cells stream past;
-    // asked for before them, each
-    // tile started with a miss (fr-clinic and intel, first 500 and 1 000 updates:
-    // 0.98 of the pass's CPU, the same bits).
+    // asked for before them, each tile started with a miss (fr-clinic and intel,
+    // first 500 and 1 000 updates: 0.98 of the pass's CPU, the same bits).
     let particle_information_bits = weighted_information_bits(groups);
     // Pure chunks are counted by value; the others are measured cell by cell, lane
     // by lane.

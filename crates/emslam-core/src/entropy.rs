@@ -54,14 +54,22 @@ fn fold(x: f64) -> (f64, f64) {
 #[inline(always)]
 fn log2_from_series(e: f64, s: f64) -> f64 {
     let t = s * s;
-    let series = 1.0
-        + t * (1.0 / 3.0
-            + t * (1.0 / 5.0
-                + t * (1.0 / 7.0
-                    + t * (1.0 / 9.0
-                        + t * (1.0 / 11.0
-                            + t * (1.0 / 13.0 + t * (1.0 / 15.0 + t * (1.0 / 17.0))))))));
-    e + (2.0 * LOG2_E) * (s * series)
+    // Horner's scheme in fused multiply-adds: one rounding per step instead of two,
+    // and half the instructions where the processor has them (a library call
+    // otherwise, with the same result).
+    let series = [
+        1.0 / 15.0,
+        1.0 / 13.0,
+        1.0 / 11.0,
+        1.0 / 9.0,
+        1.0 / 7.0,
+        1.0 / 5.0,
+        1.0 / 3.0,
+        1.0,
+    ]
+    .iter()
+    .fold(1.0 / 17.0, |acc, &c| t.mul_add(acc, c));
+    ((2.0 * LOG2_E) * s).mul_add(series, e)
 }
 
 /// `log₂ x` for a normal, positive, finite `x`, within `4.6·10⁻¹⁶` plus a few units
@@ -102,7 +110,7 @@ pub fn binary_entropy_bits_bounded(p: f64) -> f64 {
     let r = 1.0 / (da * dq);
     let log_a = log2_from_series(ea, (ma - 1.0) * dq * r);
     let log_q = log2_from_series(eq, (mq - 1.0) * da * r);
-    let h = -(a * log_a + q * log_q);
+    let h = -a.mul_add(log_a, q * log_q);
     if inside { h } else { 0.0 }
 }
 

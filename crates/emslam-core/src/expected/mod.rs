@@ -12,12 +12,11 @@
 //! [`expected_map`] is the fast path. Particles of a Rao-Blackwellized filter share
 //! most of their tiles (`Arc`, copy-on-write, see [`crate::grid::tiles`]), so it groups
 //! the tiles found at each lattice index by `Arc` pointer and reads a tile shared by
-//! `k` particles once, with the sum of their weights. It computes
-//! `EM(c) = 0.5 + Σ_g W_g (p_g(c) − 0.5)` over the distinct tiles `g` at that index.
-//! This is eq. (6) unchanged: the particles lacking the tile ("missing weight"
-//! `1 − Σ_g W_g`) contribute `0.5 · (1 − Σ_g W_g)`, which the centred form folds into
-//! the leading 0.5, and it makes unknown cells come out as exactly 0.5 rather than a
-//! sum of rounded halves.
+//! `k` particles once, with the sum of their weights `W_g`. It computes
+//! `EM(c) = Σ_g W_g p_g(c) + ½ (1 − Σ_g W_g)` over the distinct tiles `g` at that
+//! index: eq. (6) unchanged, the particles lacking the tile contributing ½ each (so
+//! a cell nobody observed comes out as exactly ½). `kernel` states the order of every
+//! operation, which makes the figures the same bits whoever computes them.
 //!
 //! The same pass measures each expected-map cell as it computes it, so
 //! [`expected_map_summary`] gives the EMI, EMMI and `N_obs` (and the weighted
@@ -29,34 +28,31 @@
 //! **What it costs.** A lattice index that every weighted particle holds through one
 //! tile is that tile's own expected map, so its figures are the tile's remembered
 //! [`crate::grid::tiles::TileSummary`] and none of its cells is read
-//! ([`ExpectedMapStats::summarized_tiles`] counts them). Elsewhere the work is the
-//! comparison of every distinct tile with the first one and a look-up per cell of the
-//! chunks where they differ, so it follows how many tiles the particles disagree on.
-//! On real logs that is most of it: between resamplings the tiles near the robot are
-//! held through 10 to 20 distinct tiles each (intel: 1 500 to 1 900 distinct tiles
-//! over 85 to 130 indices, almost none shared by all; fr-clinic: 11 000 to 22 000
-//! distinct tiles over 750 to 5 800 indices, because its particles' lineages stay
-//! apart for hundreds of metres; an index every particle shares costs next to
-//! nothing). [`ExpectedMapStats::weighed_cells`] counts the cells that cost. Each
-//! distinct tile is read once, front to back, into accumulators of one tile that stay
-//! in the first-level cache (a walk row by row across the distinct tiles, kept while
-//! the tiles fitted in the caches, cost 1.3 times the CPU on fr-clinic, whose do not).
+//! ([`ExpectedMapStats::summarized_tiles`] counts them). Elsewhere every distinct tile
+//! is read once, row by row beside the others, and each row that differs from the
+//! first tile's costs a probability look-up and a fused multiply-add per cell; the
+//! cells where the tiles disagree then cost a logarithm each
+//! ([`ExpectedMapStats::weighed_cells`] counts them). So the cost follows how many
+//! tiles the particles disagree on, and on real logs that is most of it: between
+//! resamplings the tiles near the robot are held through 10 to 20 distinct tiles each
+//! (intel: 1 500 to 1 900 distinct tiles over 85 to 130 indices; fr-clinic: 11 000 to
+//! 22 000 distinct tiles over 750 to 5 800 indices, because its particles' lineages
+//! stay apart for hundreds of metres, and 90 % of their cells differ). Where the
+//! processor has AVX-512 VBMI (`avx512`), the look-ups are byte permutes, 64 cells per
+//! instruction, and the pass is bound by reading the tiles; elsewhere the same
+//! arithmetic runs cell by cell (`kernel`).
 //!
 //! Why it streams rather than keeping state between steps: a step *writes* little
 //! (on intel 2–7 % of the (distinct tile, 8 × 8 block) pairs change per update), but
 //! every particle weight changes, so every cell where the particles disagree must be
-//! weighed again: about 1.1 million (cell, distinct content) values differ from the
-//! per-cell majority at each intel update, over 137 000 cells; on fr-clinic, where
-//! the particles' lineages stay apart for hundreds of metres, 4.5 to 5 million cells
-//! (90 % of the cells of the allocated tiles at update 700). Kept as block state
-//! (contents filed by id, tiles known by a mark, the differing cells compiled per
-//! block) that is 5 MB or more read from scattered memory per update, which
-//! measured slower than streaming the distinct tiles front to back (intel, 700
-//! updates: 6.8 ms per update against 4.3 ms; fr-clinic, whole log: 292 % of the
-//! mapping CPU against 260 %), so that state was removed. Grouping cells by the
-//! values their tiles hold (equal values, equal expected cell) would save at most 2
-//! to 5 times the entropies on fr-clinic and 1.8 times on intel (counted on the
-//! particle sets).
+//! weighed again, and the distinct tiles are the most compact form of what that
+//! needs: the cells of fr-clinic's particle sets around update 1 000 hold 2.36 M
+//! distinct tuples of values with 25.8 M values that differ from the first tile's,
+//! against 30.1 M cells of differing chunks. State kept between steps (contents filed
+//! by id, the differing cells compiled per block) measured slower than streaming the
+//! tiles (intel, 700 updates: 6.8 ms per update against 4.3 ms), and no particle is
+//! light enough, nor any weight change small enough, for a stale or partial figure to
+//! stay within the 10⁻⁹ bound (README, "Tried and measured").
 //!
 //! Cells whose entropy is not in the table (where particles disagree) are summed in
 //! one vectorised pass ([`crate::entropy::entropy_sum_bits`], within 10⁻¹⁴ bits per
@@ -66,24 +62,27 @@
 //! rectangle of all maps, kept as the baseline of the benchmark and as a cross-check
 //! in tests (both agree to 10⁻⁶).
 //!
-//! Results are bitwise reproducible whatever the number of rayon threads: each output
-//! tile is computed by one thread, summing its distinct tiles in particle order.
+//! Results are bitwise reproducible whatever the number of rayon threads and whichever
+//! build of the pass runs: each output tile is computed by one thread, summing its
+//! distinct tiles in particle order, and the sums are combined in index order.
 
 use std::collections::BTreeMap;
 use std::fmt;
-use std::sync::{Arc, LazyLock};
+use std::sync::Arc;
 
 use rayon::prelude::*;
 
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx512;
+mod kernel;
+
+use kernel::{Scratch, TileOutcome, expected_tile};
+
 use crate::OccupancyGrid;
-use crate::entropy::entropy_sum_bits;
 use crate::grid::CellRect;
-use crate::grid::cells::p_occupied_table;
 use crate::grid::tiles::{CellIndex, TILE_CELLS, TILE_SIDE, Tile, TileIndex};
-use crate::information::{
-    CellSums, EntropyMemo, EntropyRegion, GridInformation, OBSERVED_TOLERANCE, entropy_table_bits,
-    histogram, information_over,
-};
+use crate::information::{CellSums, EntropyRegion, GridInformation, information_over};
 
 /// Why a set of weights cannot be normalised into a probability distribution.
 #[derive(Clone, Debug, PartialEq)]
@@ -222,10 +221,10 @@ pub struct ExpectedMapStats {
     /// reading its cells (beyond computing the summary once after the tile's last
     /// write).
     pub summarized_tiles: usize,
-    /// Expected-map cells weighed one by one: those of the runs of eight cells (in
-    /// a row) where some particle's tile differs from another's. The other cells
-    /// take their value from one tile, so they are counted by value; the cost of a
-    /// pass follows this count (the disagreement), not the size of the map.
+    /// Expected-map cells weighed one by one: those where some particle's tile
+    /// differs from another's. The other cells take their value from one tile, so
+    /// they are counted by value; the cost of a pass follows this count and the
+    /// distinct tiles (the disagreement), not the size of the map.
     pub weighed_cells: u64,
 }
 
@@ -297,18 +296,6 @@ fn tile_rect(t: TileIndex) -> CellRect {
         max: t.cell(TILE_CELLS - 1),
     }
 }
-
-/// `p(value) − 0.5` for every cell value, index = `value as u8`; exactly 0 for the
-/// unknown value.
-static CENTRED_P: LazyLock<[f64; 256]> = LazyLock::new(|| {
-    let mut t = [0.0f64; 256];
-    for (slot, &p) in t.iter_mut().zip(p_occupied_table().iter()) {
-        // Exact: an f32 in [0, 1] minus 0.5 is representable in f64.
-        *slot = p as f64 - 0.5;
-    }
-    t[0] = 0.0;
-    t
-});
 
 fn check_inputs(grids: &[&OccupancyGrid], weights: &[f64]) -> Result<Vec<f64>, ExpectedMapError> {
     let w = normalized_weights(weights, grids.len())?;
@@ -416,12 +403,26 @@ fn run_jobs(
     resolution: f64,
     materialize: bool,
 ) -> (Vec<(TileIndex, EmTile)>, ExpectedMapSummary) {
+    // A few pieces per thread, each run in order, so that each index can ask for the
+    // next one's tiles while it is weighed; a few pieces balance the indices'
+    // unequal costs.
+    let pieces = 4 * rayon::current_num_threads();
     let outcomes: Vec<(Option<EmTile>, TileOutcome)> = jobs
-        .par_iter()
-        .map_init(Scratch::new, |scratch, job| {
-            let mut out = materialize.then(zeroed_tile);
-            let outcome = expected_tile(&job.groups, out.as_deref_mut(), scratch);
-            (out, outcome)
+        .par_chunks(jobs.len().div_ceil(pieces).max(1))
+        .flat_map_iter(|chunk| {
+            let mut scratch = Scratch::new();
+            chunk.iter().enumerate().map(move |(i, job)| {
+                // The next index's first rows, asked for while this one is weighed
+                // (0.95 of the measures' CPU on fr-clinic, whose tiles come from
+                // memory; 0.985 on intel).
+                #[cfg(target_arch = "x86_64")]
+                if let Some(next) = chunk.get(i + 1) {
+                    avx512::prefetch_start(&next.groups);
+                }
+                let mut out = materialize.then(zeroed_tile);
+                let outcome = expected_tile(&job.groups, out.as_deref_mut(), &mut scratch);
+                (out, outcome)
+            })
         })
         .collect();
     let mut em = CellSums::default();
@@ -521,379 +522,6 @@ pub fn expected_map_summary(
     Ok(run_jobs(&jobs, stats, grids[0].resolution(), false).1)
 }
 
-/// What [`expected_tile`] adds up for one tile index.
-struct TileOutcome {
-    /// Sums over the expected map's cells of this tile.
-    em: CellSums,
-    /// `Σ_g W_g I(tile_g)`, bits.
-    particle_information_bits: f64,
-    /// Whether the figures are a tile's remembered ones (no cell was read).
-    summarized: bool,
-    /// Cells weighed one by one ([`ExpectedMapStats::weighed_cells`]).
-    weighed_cells: u64,
-}
-
-/// Working memory of [`expected_tile`], one per rayon task, reused from tile to tile
-/// so that no tile index pays for allocating and clearing it.
-struct Scratch {
-    memo: EntropyMemo,
-    /// Probabilities of cells whose entropy is left to one vectorised pass (each
-    /// cell of a tile at most once), filled from the front. A fixed array rather than
-    /// a `Vec`, whose length and capacity a push would load and store again for every
-    /// cell (fr-clinic, first 500 updates: 0.96 of the pass's CPU; intel, first
-    /// 1 000: 0.97; the same bits).
-    pending: Box<[f32; TILE_CELLS]>,
-    /// Bits of the last total weight `W` found to leave the probability table as it
-    /// is (`(0.5 + W (p − 0.5)) as f32 == p` for every cell value; see
-    /// [`table_is_exact`]). Tiles held by every particle all carry the same total.
-    exact_total: Option<u64>,
-    /// Per chunk of [`CHUNK_CELLS`] cells: the weight of the tiles equal to the
-    /// reference there.
-    weight_on_reference: Box<[f64; TILE_CHUNKS]>,
-    /// Per chunk: whether every tile equals the reference there.
-    pure: Box<[bool; TILE_CHUNKS]>,
-    /// Per cell: `Σ W_g (p_g − 0.5)` over the tiles that differ from the reference
-    /// in the cell's chunk.
-    acc: Box<[f64; TILE_CELLS]>,
-    /// Per cell value: the current tile's weight times `p − 0.5`.
-    weighted: Box<[f64; 256]>,
-}
-
-/// Cells compared at once between tiles: eight, one 8-byte word.
-const CHUNK_CELLS: usize = 8;
-/// Chunks in a tile.
-const TILE_CHUNKS: usize = TILE_CELLS / CHUNK_CELLS;
-
-impl Scratch {
-    fn new() -> Self {
-        Scratch {
-            memo: EntropyMemo::new(),
-            pending: Box::new([0.0; TILE_CELLS]),
-            exact_total: None,
-            weight_on_reference: Box::new([0.0; TILE_CHUNKS]),
-            pure: Box::new([true; TILE_CHUNKS]),
-            acc: Box::new([0.0; TILE_CELLS]),
-            weighted: Box::new([0.0; 256]),
-        }
-    }
-
-    /// Whether a tile held with total weight `total` by all the particles at its index
-    /// is, cell for cell, its own expected map.
-    fn is_exact(&mut self, total: f64) -> bool {
-        if self.exact_total == Some(total.to_bits()) {
-            return true;
-        }
-        let exact = table_is_exact(total);
-        if exact {
-            self.exact_total = Some(total.to_bits());
-        }
-        exact
-    }
-}
-
-/// Whether the expected-map value `(0.5 + W (p(v) − 0.5)) as f32` of a cell that
-/// reads `v` in every tile at its index is `p(v)` itself, for every value `v`. True
-/// when `W` is 1 to rounding (normalised weights summed in any order), which is when
-/// the cached figures of a tile are those of its expected map.
-fn table_is_exact(total: f64) -> bool {
-    let p_table = p_occupied_table();
-    CENTRED_P
-        .iter()
-        .zip(p_table)
-        .all(|(&c, &p)| (0.5 + total * c) as f32 == p)
-}
-
-/// The expected map over one tile index, `0.5 + Σ_g W_g (p_g − 0.5)` for every cell,
-/// measured as it is computed (and stored in `out`, if given).
-///
-/// Its cost follows how much the tiles disagree, not the tile's size:
-///
-/// * A tile index held through one tile by every weighted particle is its own
-///   expected map (checked by [`table_is_exact`]), so its figures, and its share of
-///   `Σ_g W_g I(tile_g)`, are that tile's remembered ones ([`Tile::summary`]): no
-///   cell is read.
-/// * Otherwise the distinct tiles are mostly copies of one ancestor that differ in
-///   the cells their particles rewrote since. Each tile is compared with the first
-///   one, `r`, a chunk of cells at a time (a cheap comparison of a few bytes): where
-///   a chunk equals `r`'s, its weight is only added to that chunk's weight on `r`;
-///   only differing chunks are looked up tile by tile. Tiles are read one after the
-///   other, front to back, which is what the hardware prefetches best.
-/// * A chunk where no tile differs from `r` ("pure") holds cells whose expected
-///   value depends on `r`'s value alone, so such cells are only counted by value and
-///   each value present is measured once. Only the other chunks are measured cell by
-///   cell. `Σ_g W_g I(tile_g)` is summed from the same reads.
-///
-/// Every term is added in a fixed order (tiles in particle order, values in value
-/// order, differing cells lane by lane in cell order), so the result does not depend
-/// on who runs it. The cell values are bitwise those of the stored map, and the sums
-/// agree with a separate pass over it to rounding. The one-tile case gives bitwise
-/// what the general case gives for the same tile (its cached figures are summed by
-/// value in the same way).
-fn expected_tile(
-    groups: &[(&Tile, f64)],
-    out: Option<&mut [f32; TILE_CELLS]>,
-    scratch: &mut Scratch,
-) -> TileOutcome {
-    // Compiled once more for AVX2 and chosen at run time where the processor has it
-    // (fr-clinic, first 600 updates: 0.93 of the measures' CPU of the plain build;
-    // the AVX-512 build was 1.08, its gathers slower than the scalar look-ups).
-    // Every operation is an exactly rounded IEEE one in the same order, so both
-    // builds give the same bits. That build also asks for the next tile's rows while
-    // it reads the current one's (a hint, no read: 0.93 again on fr-clinic, whose
-    // tiles come from memory, and 0.90 on intel).
-    #[cfg(target_arch = "x86_64")]
-    if let Some(simd) = pulp::x86::V3::try_new() {
-        struct Kernel<'a, 'b>(
-            pulp::x86::V3,
-            &'a [(&'b Tile, f64)],
-            Option<&'a mut [f32; TILE_CELLS]>,
-            &'a mut Scratch,
-        );
-        impl pulp::NullaryFnOnce for Kernel<'_, '_> {
-            type Output = TileOutcome;
-            #[inline(always)]
-            fn call(self) -> TileOutcome {
-                let simd = self.0;
-                let prefetch = |row: &[i8]| {
-                    simd.sse
-                        ._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(row.as_ptr());
-                };
-                expected_tile_kernel(self.1, self.2, self.3, prefetch)
-            }
-        }
-        return simd.vectorize(Kernel(simd, groups, out, scratch));
-    }
-    expected_tile_kernel(groups, out, scratch, |_| {})
-}
-
-/// [`expected_tile`]'s body, inlined into each build of it; `prefetch` hints that a row of
-/// cells will be read soon (or does nothing).
-#[inline(always)]
-fn expected_tile_kernel(
-    groups: &[(&Tile, f64)],
-    mut out: Option<&mut [f32; TILE_CELLS]>,
-    scratch: &mut Scratch,
-    prefetch: impl Fn(&[i8]),
-) -> TileOutcome {
-    const LANES: usize = CHUNK_CELLS;
-    const ROW: usize = TILE_SIDE as usize;
-    const ROW_CHUNKS: usize = ROW / LANES;
-    let centred = &*CENTRED_P;
-    let entropy = entropy_table_bits();
-    let p_table = p_occupied_table();
-    let Some((&(reference, reference_weight), others)) = groups.split_first() else {
-        if let Some(o) = out {
-            o.fill(0.5);
-        }
-        return TileOutcome {
-            em: CellSums {
-                entropy_bits: TILE_CELLS as f64,
-                cells: TILE_CELLS as u64,
-                ..CellSums::default()
-            },
-            particle_information_bits: 0.0,
-            summarized: false,
-            weighed_cells: 0,
-        };
-    };
-    // In group order; the weight of a pure chunk below is summed in the same order,
-    // so it is bitwise this total.
-    let total = groups.iter().fold(0.0, |sum, &(_, weight)| sum + weight);
-    if others.is_empty() && scratch.is_exact(total) {
-        if let Some(o) = out {
-            for (p, &v) in o.iter_mut().zip(reference.cells()) {
-                *p = p_table[v as u8 as usize];
-            }
-        }
-        let summary = reference.summary();
-        return TileOutcome {
-            em: summary.into(),
-            particle_information_bits: weighted_information_bits(groups),
-            summarized: true,
-            weighed_cells: 0,
-        };
-    }
-
-    let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
-    let mut counts = [[0u32; 256]; 4];
-    let mut observed_entropy = [0.0f64; LANES];
-    let mut observed_information = [0.0f64; LANES];
-    let mut observed = 0u64;
-    let mut unobserved = 0u64;
-    let mut weighed_chunks = 0u64;
-    let memo = &mut scratch.memo;
-    let pending: &mut [f32; TILE_CELLS] = &mut scratch.pending;
-    let mut pending_cells = 0usize;
-    // Tile by tile, each read front to back once: a contiguous 4 KiB run that the
-    // hardware prefetches, where a walk row by row across the tiles jumped between
-    // pages (fr-clinic, whose distinct tiles do not fit in the caches: 0.77 of the
-    // measures' CPU; intel, whose do: the same). The accumulators of the whole tile
-    // (32 KiB) stay in the first-level cache.
-    //
-    // The weight of the tiles equal to the reference in each chunk (summed in group
-    // order, so a pure chunk's is bitwise `total`), whether any tile differs there,
-    // and `Σ W_g (p_g − 0.5)` over the tiles that differ.
-    //
-    // Each buffer is borrowed as the array itself, not through its `Box`: a store
-    // into one could otherwise (for the compiler) move another's `Box`, whose
-    // pointer would be loaded again at every cell (fr-clinic, first 500 updates,
-    // and intel, first 1 000: 0.92 and 0.93 of the pass's CPU, the same bits).
-    let weight_on_reference: &mut [f64; TILE_CHUNKS] = &mut scratch.weight_on_reference;
-    weight_on_reference.fill(reference_weight);
-    let pure: &mut [bool; TILE_CHUNKS] = &mut scratch.pure;
-    pure.fill(true);
-    let acc: &mut [f64; TILE_CELLS] = &mut scratch.acc;
-    acc.fill(0.0);
-    let weighted: &mut [f64; 256] = &mut scratch.weighted;
-    // The hardware prefetcher stops at the end of a page, so each tile would
-    // start with misses: its rows are asked for one by one while the previous
-    // tile is read.
-    for (g, &(tile, weight)) in others.iter().enumerate() {
-        // `W_g (p(v) − 0.5)` for every value: the same products the look-ups would
-        // form, once per tile rather than once per differing cell (a tile differs in
-        // hundreds of chunks on real logs: 0.96–0.97 of the measures' CPU).
-        for (w, &c) in weighted.iter_mut().zip(centred) {
-            *w = weight * c;
-        }
-        let (rows, _) = tile.cells().as_chunks::<ROW>();
-        let next = others
-            .get(g + 1)
-            .map(|(t, _)| t.cells().as_chunks::<ROW>().0);
-        for (row, (cells, reference_cells)) in rows.iter().zip(reference_rows).enumerate() {
-            if let Some(next) = next {
-                prefetch(&next[row]);
-            }
-            let (chunks, _) = cells.as_chunks::<LANES>();
-            let (reference_chunks, _) = reference_cells.as_chunks::<LANES>();
-            let first = row * ROW_CHUNKS;
-            // Whole rows are often equal: one test (of eight 8-byte comparisons,
-            // without branches) skips them.
-            let row_equal = chunks
-                .iter()
-                .zip(reference_chunks)
-                .fold(true, |equal, (a, b)| equal & (a == b));
-            if row_equal {
-                for w in &mut weight_on_reference[first..first + ROW_CHUNKS] {
-                    *w += weight;
-                }
-                continue;
-            }
-            for (j, (chunk, reference_chunk)) in chunks.iter().zip(reference_chunks).enumerate() {
-                let k = first + j;
-                if chunk == reference_chunk {
-                    weight_on_reference[k] += weight;
-                    continue;
-                }
-                pure[k] = false;
-                let c: [f64; LANES] = std::array::from_fn(|l| weighted[chunk[l] as u8 as usize]);
-                let (lanes, _) = acc[k * LANES..(k + 1) * LANES].as_chunks_mut::<LANES>();
-                for (a, c) in lanes[0].iter_mut().zip(c) {
-                    *a += c;
-                }
-            }
-        }
-    }
-    // Each tile's information sum sits just after its cells (`Tile` is laid out in
-    // declaration order), which the hardware brings in as the cells stream past;
-    // asked for before them, each tile started with a miss (fr-clinic and intel,
-    // first 500 and 1 000 updates: 0.98 of the pass's CPU, the same bits).
-    let particle_information_bits = weighted_information_bits(groups);
-    // Pure chunks are counted by value; the others are measured cell by cell, lane
-    // by lane.
-    let (reference_chunks, _) = reference.cells().as_chunks::<LANES>();
-    for (k, reference_chunk) in reference_chunks.iter().enumerate() {
-        if pure[k] {
-            histogram(reference_chunk, &mut counts);
-            if let Some(tile) = out.as_deref_mut() {
-                let cells = tile[k * LANES..(k + 1) * LANES].iter_mut();
-                for (p, &r) in cells.zip(reference_chunk) {
-                    *p = (0.5 + total * centred[r as u8 as usize]) as f32;
-                }
-            }
-            continue;
-        }
-        weighed_chunks += 1;
-        let w = weight_on_reference[k];
-        let lanes = acc[k * LANES..(k + 1) * LANES].iter();
-        for (lane, (a, &r)) in lanes.zip(reference_chunk).enumerate() {
-            let r = r as u8 as usize;
-            let p = (0.5 + (*a + w * centred[r])) as f32;
-            if let Some(tile) = out.as_deref_mut() {
-                tile[k * LANES + lane] = p;
-            }
-            if (p - 0.5).abs() > OBSERVED_TOLERANCE {
-                // The table holds exactly binary_entropy_bits(p_table[r]); other
-                // values wait for one vectorised pass below.
-                if p == p_table[r] {
-                    let h = entropy[r];
-                    observed_entropy[lane] += h;
-                    observed_information[lane] += 1.0 - h;
-                    observed += 1;
-                } else {
-                    pending[pending_cells] = p;
-                    pending_cells += 1;
-                }
-            } else {
-                unobserved += 1;
-            }
-        }
-    }
-    let mut em = CellSums::default();
-    for (value, &c) in centred.iter().enumerate() {
-        let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
-        if n == 0 {
-            continue;
-        }
-        let p = (0.5 + total * c) as f32;
-        if (p - 0.5).abs() > OBSERVED_TOLERANCE {
-            let h = if p == p_table[value] {
-                entropy[value]
-            } else {
-                memo.entropy_bits(p)
-            };
-            em.entropy_bits += n as f64 * h;
-            em.information_bits += n as f64 * (1.0 - h);
-            em.observed_cells += n as u64;
-        } else {
-            em.entropy_bits += n as f64;
-        }
-    }
-    let pending = &pending[..pending_cells];
-    let logged = entropy_sum_bits(pending);
-    em.entropy_bits += observed_entropy.iter().sum::<f64>() + logged + unobserved as f64;
-    em.information_bits +=
-        observed_information.iter().sum::<f64>() + (pending.len() as f64 - logged);
-    observed += pending.len() as u64;
-    em.observed_cells += observed;
-    em.cells = TILE_CELLS as u64;
-    TileOutcome {
-        em,
-        particle_information_bits,
-        summarized: false,
-        weighed_cells: weighed_chunks * LANES as u64,
-    }
-}
-
-/// `Σ_g W_g I(tile_g)` from the tiles' own information sums
-/// ([`Tile::information_bits`], kept by their writes as exact integers, so a tile
-/// rewritten at every step costs nothing to ask). The weights of tiles with the same
-/// sum are added first (in group order), so tiles holding the same cells give
-/// bitwise what one tile holding them with the summed weight gives.
-fn weighted_information_bits(groups: &[(&Tile, f64)]) -> f64 {
-    let mut by_information: Vec<(f64, f64)> = Vec::with_capacity(groups.len());
-    for &(tile, weight) in groups {
-        let information = tile.information_bits();
-        match by_information
-            .iter_mut()
-            .find(|(i, _)| i.to_bits() == information.to_bits())
-        {
-            Some((_, w)) => *w += weight,
-            None => by_information.push((information, weight)),
-        }
-    }
-    by_information.iter().fold(0.0, |sum, &(i, w)| sum + w * i)
-}
-
 /// The expected map by the textbook loop: for every particle, for every cell of the
 /// union of all grids' tile rectangles, add `wᵢ pᵢ(c)`. Same validation and (to 10⁻⁶)
 /// the same values as [`expected_map`], at `O(M · N)` cost; it stores every tile of
@@ -948,6 +576,7 @@ pub fn expected_map_dense(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::cells::p_occupied_table;
 
     #[test]
     fn weights_are_validated_and_normalised() {
@@ -1043,7 +672,7 @@ mod tests {
     }
 
     #[test]
-    fn weighed_cells_are_the_chunks_where_tiles_differ() {
+    fn weighed_cells_are_the_cells_where_tiles_differ() {
         let mut base = OccupancyGrid::new(0.05);
         for x in 0..64 {
             base.set_log_odds(CellIndex { x, y: 0 }, -40);
@@ -1052,8 +681,7 @@ mod tests {
         let refs: Vec<&OccupancyGrid> = shared.iter().collect();
         let s = expected_map_summary(&refs, &[1.0, 2.0]).unwrap();
         assert_eq!(s.stats.weighed_cells, 0);
-        // One cell rewritten in one chunk, three in another chunk of another row:
-        // two runs of eight cells are weighed, whatever the number of cells in each.
+        // One cell rewritten in one row, three in another: those four are weighed.
         let mut other = base.clone();
         other.set_log_odds(CellIndex { x: 3, y: 0 }, 60);
         for x in 17..20 {
@@ -1062,17 +690,24 @@ mod tests {
         let grids = [base, other];
         let refs: Vec<&OccupancyGrid> = grids.iter().collect();
         let s = expected_map_summary(&refs, &[1.0, 2.0]).unwrap();
-        assert_eq!(s.stats.weighed_cells, 16);
+        assert_eq!(s.stats.weighed_cells, 4);
     }
 
-    /// The build chosen at run time (AVX2 where the processor has it, with prefetch
-    /// hints) and the plain build give the same bits, cell values and sums, on tiles
-    /// that differ in some chunks, in whole rows, and not at all.
+    /// The build chosen at run time (AVX-512 VBMI where the processor has it) and the
+    /// portable build give the same bits, on tiles that differ in some cells, in whole
+    /// rows, not at all, and where some particles hold no tile; the stored map's
+    /// cells are the ones the sums were taken over.
     #[test]
     fn every_build_of_the_kernel_gives_the_same_bits() {
         let base = patterned_grid(-40..40, |x, y| ((x * 13 + y * 7) % 120) as i8);
-        let mut grids = [base.clone(), base.clone(), base.clone(), base];
-        for (i, g) in grids.iter_mut().enumerate() {
+        let mut grids = [
+            base.clone(),
+            base.clone(),
+            base.clone(),
+            base,
+            OccupancyGrid::new(0.05),
+        ];
+        for (i, g) in grids.iter_mut().take(4).enumerate() {
             let i = i as i32;
             for x in -60..(10 * i) {
                 g.set_log_odds(CellIndex { x, y: 3 * i }, (90 - 50 * i) as i8);
@@ -1080,23 +715,35 @@ mod tests {
             for y in -30..30 {
                 g.set_log_odds(CellIndex { x: 5 + i, y }, (-100 + 30 * i) as i8);
             }
-        }
-        let refs: Vec<&OccupancyGrid> = grids.iter().collect();
-        let w = normalized_weights(&[0.1, 0.4, 0.2, 0.3], 4).unwrap();
-        let (jobs, _) = tile_jobs(&refs, &w);
-        assert!(jobs.iter().any(|j| j.groups.len() > 1));
-        let mut scratch = Scratch::new();
-        for job in &jobs {
-            let (mut a, mut b) = (zeroed_tile(), zeroed_tile());
-            let dispatched = expected_tile(&job.groups, Some(&mut a), &mut scratch);
-            let plain = expected_tile_kernel(&job.groups, Some(&mut b), &mut scratch, |_| {});
-            assert_eq!(a, b, "{:?}", job.index);
-            assert_eq!(dispatched.em, plain.em, "{:?}", job.index);
-            assert_eq!(dispatched.weighed_cells, plain.weighed_cells);
-            assert_eq!(
-                dispatched.particle_information_bits.to_bits(),
-                plain.particle_information_bits.to_bits()
+            // Contradicting cells whose mean lands on ½, and a cell rewritten with
+            // its own value.
+            g.set_log_odds(
+                CellIndex { x: 20, y: 20 },
+                if i % 2 == 0 { 60 } else { -60 },
             );
+            g.set_log_odds(CellIndex { x: 21, y: 20 }, 33);
+        }
+        grids[4].set_log_odds(CellIndex { x: 70, y: 70 }, -127);
+        let refs: Vec<&OccupancyGrid> = grids.iter().collect();
+        for raw in [
+            [0.1, 0.4, 0.2, 0.3, 0.0],
+            [0.25, 0.25, 0.25, 0.25, 0.0],
+            [0.1, 0.2, 0.1, 0.2, 0.4],
+        ] {
+            let w = normalized_weights(&raw, 5).unwrap();
+            let (jobs, _) = tile_jobs(&refs, &w);
+            assert!(jobs.iter().any(|j| j.groups.len() > 1));
+            let mut scratch = Scratch::new();
+            for job in &jobs {
+                let dispatched = expected_tile(&job.groups, None, &mut scratch);
+                let portable = kernel::expected_tile_portable(&job.groups, &mut scratch);
+                assert_eq!(dispatched.em, portable.em, "{:?}", job.index);
+                assert_eq!(dispatched.weighed_cells, portable.weighed_cells);
+                assert_eq!(
+                    dispatched.particle_information_bits.to_bits(),
+                    portable.particle_information_bits.to_bits()
+                );
+            }
         }
     }
 

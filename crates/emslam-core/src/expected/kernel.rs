@@ -1,0 +1,427 @@
+//! The expected map over one lattice index: the cells of the distinct tiles held there,
+//! weighed row by row, measured as they are computed.
+//!
+//! [`expected_tile`] is the one definition of every figure the pass gives. Each cell's
+//! expected value is
+//!
+//! ```text
+//! EM(c) = W_on_r(row) · p(r_c) + Σ_g W_g · p(t_g,c) + ½ (1 − S)
+//! ```
+//!
+//! with `r` the first distinct tile (the reference), `S` the summed weight of every
+//! tile held at the index (particles lacking one contribute ½ each: the last term),
+//! `W_on_r(row)` the reference's weight plus that of every tile whose row equals the
+//! reference's, and the sum over the tiles whose row differs, one fused multiply-add
+//! per tile in group order (`acc = fma(W_g, p, acc)` from 0, then
+//! `fma(W_on_r, p(r_c), acc) + ½(1 − S)`), rounded to `f32` like the stored map. A cell
+//! where every tile holds the reference's value (a "pure" cell) is instead
+//! `(S · p(v) + ½(1 − S)) as f32`, the value a tile held alone gives, so such cells are
+//! only counted by value and each value is measured once.
+//!
+//! Two builds compute it: [`super::avx512`], 64 cells per instruction where the
+//! processor has AVX-512 VBMI (the table look-ups as byte permutes), and the portable
+//! loop here, which also fills a stored map. Their arithmetic is the same exactly
+//! rounded IEEE operations in the same order for every cell, the cells left to the
+//! vectorised logarithm are handed over in the same order ([`PERM`]), and the counts
+//! are order-free integers, so both give the same bits.
+
+use crate::entropy::entropy_sum_bits;
+use crate::grid::cells::LogOdds;
+use crate::grid::cells::p_occupied_table;
+use crate::grid::tiles::{TILE_CELLS, TILE_SIDE, Tile};
+use crate::information::{
+    CellSums, EntropyMemo, OBSERVED_TOLERANCE, entropy_table_bits, histogram,
+};
+
+/// Cells in a row of a tile.
+pub(super) const ROW: usize = TILE_SIDE as usize;
+
+/// The order in which a row's cells that need a logarithm are handed to it: position
+/// `i` holds column `PERM[i]`. It is the order in which the vector build's byte-plane
+/// look-up leaves the cells (interleaving bytes, then words, within each 128-bit
+/// lane), so that build can store them without shuffling them back.
+pub(super) const PERM: [u8; ROW] = {
+    let mut perm = [0u8; ROW];
+    let mut i = 0;
+    while i < ROW {
+        let (q, j) = (i / 16, i % 16);
+        perm[i] = (16 * (j / 4) + 4 * q + j % 4) as u8;
+        i += 1;
+    }
+    perm
+};
+
+/// What [`expected_tile`] adds up for one tile index.
+pub(super) struct TileOutcome {
+    /// Sums over the expected map's cells of this tile.
+    pub em: CellSums,
+    /// `Σ_g W_g I(tile_g)`, bits.
+    pub particle_information_bits: f64,
+    /// Whether the figures are a tile's remembered ones (no cell was read).
+    pub summarized: bool,
+    /// Cells weighed one by one ([`super::ExpectedMapStats::weighed_cells`]).
+    pub weighed_cells: u64,
+}
+
+/// Working memory of [`expected_tile`], one per rayon task, reused from tile to tile
+/// so that no tile index pays for allocating it.
+pub(super) struct Scratch {
+    memo: EntropyMemo,
+    /// Bits of the last total weight `S` found to leave the probability table as it
+    /// is ([`table_is_exact`]). Tiles held by every particle all carry the same total.
+    exact_total: Option<u64>,
+    /// The weighing's results, filled from the front.
+    pub(super) found: Found,
+}
+
+/// What the weighing of one tile index leaves for [`expected_tile`] to measure.
+pub(super) struct Found {
+    /// Values of the pure cells, to be counted by value.
+    pub pure: Box<[LogOdds; TILE_CELLS]>,
+    pub pure_len: usize,
+    /// Expected values of the other observed cells whose entropy is not in the table,
+    /// in row order and within a row in [`PERM`] order.
+    pub pending: Box<[f32; TILE_CELLS]>,
+    pub pending_len: usize,
+    /// Cells (not pure) whose expected value is exactly their reference value's table
+    /// probability, by that value.
+    pub exact: Box<[u32; 256]>,
+    /// Cells (not pure) within [`OBSERVED_TOLERANCE`] of ½.
+    pub unobserved: u64,
+    /// Cells that are not pure.
+    pub weighed: u64,
+}
+
+impl Scratch {
+    pub(super) fn new() -> Self {
+        Scratch {
+            memo: EntropyMemo::new(),
+            exact_total: None,
+            found: Found {
+                pure: Box::new([0; TILE_CELLS]),
+                pure_len: 0,
+                pending: Box::new([0.0; TILE_CELLS]),
+                pending_len: 0,
+                exact: Box::new([0; 256]),
+                unobserved: 0,
+                weighed: 0,
+            },
+        }
+    }
+
+    /// Whether a tile held with total weight `total` by all the particles at its index
+    /// is, cell for cell, its own expected map.
+    fn is_exact(&mut self, total: f64) -> bool {
+        if self.exact_total == Some(total.to_bits()) {
+            return true;
+        }
+        let exact = table_is_exact(total);
+        if exact {
+            self.exact_total = Some(total.to_bits());
+        }
+        exact
+    }
+}
+
+impl Found {
+    fn clear(&mut self) {
+        self.pure_len = 0;
+        self.pending_len = 0;
+        self.exact.fill(0);
+        self.unobserved = 0;
+        self.weighed = 0;
+    }
+}
+
+/// The weights an index's tiles are weighed with.
+#[derive(Clone, Copy)]
+pub(super) struct Weights {
+    /// The reference's own weight, where every row's `W_on_r` starts.
+    pub reference: f64,
+    /// `½ (1 − S)`: the particles that hold no tile here.
+    pub half_missing: f64,
+}
+
+/// `½ (1 − S)` for a total weight `S`.
+fn half_missing(total: f64) -> f64 {
+    0.5 * (1.0 - total)
+}
+
+/// The expected value of a pure cell holding `value`, at total weight `total`.
+#[inline(always)]
+pub(super) fn pure_value(total: f64, value: LogOdds) -> f32 {
+    (total * p_occupied_table()[value as u8 as usize] as f64 + half_missing(total)) as f32
+}
+
+/// Whether the expected value of a pure cell is its table probability for every
+/// value, at total weight `total`. True when `S` is 1 to rounding (normalised weights
+/// summed in any order), which is when the cached figures of a tile are those of its
+/// expected map.
+fn table_is_exact(total: f64) -> bool {
+    let p_table = p_occupied_table();
+    (0..=255u8).all(|v| pure_value(total, v as LogOdds) == p_table[v as usize])
+}
+
+/// The expected map over one tile index (the distinct tiles found there, each with the
+/// summed weight of its holders, in group order), measured as it is computed and, if
+/// `out` is given, stored there.
+///
+/// Its cost follows how much the tiles disagree, not the tile's size:
+///
+/// * An index held through one tile by every weighted particle is its own expected
+///   map (checked by [`table_is_exact`]), so its figures, and its share of
+///   `Σ_g W_g I(tile_g)`, are that tile's remembered ones ([`Tile::summary`]): no
+///   cell is read.
+/// * Otherwise each tile's rows are compared with the reference's (64 cells at once);
+///   a row equal to the reference's only adds its weight to that row's `W_on_r`, the
+///   others are weighed cell by cell. Pure cells are counted by value; the rest are
+///   measured one by one, their entropy by table where their value is a table
+///   probability, by one vectorised pass ([`entropy_sum_bits`]) otherwise.
+///
+/// Every term is added in a fixed order (tiles in group order, values in value order,
+/// the pending cells in the order of [`Found::pending`]), so the result does not
+/// depend on who runs it or on the build.
+pub(super) fn expected_tile(
+    groups: &[(&Tile, f64)],
+    out: Option<&mut [f32; TILE_CELLS]>,
+    scratch: &mut Scratch,
+) -> TileOutcome {
+    let p_table = p_occupied_table();
+    let Some((&(reference, reference_weight), others)) = groups.split_first() else {
+        if let Some(o) = out {
+            o.fill(0.5);
+        }
+        return TileOutcome {
+            em: CellSums {
+                entropy_bits: TILE_CELLS as f64,
+                cells: TILE_CELLS as u64,
+                ..CellSums::default()
+            },
+            particle_information_bits: 0.0,
+            summarized: false,
+            weighed_cells: 0,
+        };
+    };
+    // In group order; a row's `W_on_r` where every tile equals the reference is
+    // summed in the same order, so it is bitwise this total.
+    let total = groups.iter().fold(0.0, |sum, &(_, weight)| sum + weight);
+    if others.is_empty() && scratch.is_exact(total) {
+        if let Some(o) = out {
+            for (p, &v) in o.iter_mut().zip(reference.cells()) {
+                *p = p_table[v as u8 as usize];
+            }
+        }
+        return TileOutcome {
+            em: reference.summary().into(),
+            particle_information_bits: weighted_information_bits(groups),
+            summarized: true,
+            weighed_cells: 0,
+        };
+    }
+    let weights = Weights {
+        reference: reference_weight,
+        half_missing: half_missing(total),
+    };
+    let found = &mut scratch.found;
+    found.clear();
+    match out {
+        Some(out) => weigh_portable(reference.cells(), others, weights, total, found, Some(out)),
+        None => {
+            #[cfg(target_arch = "x86_64")]
+            if super::avx512::weigh(reference.cells(), others, weights, found) {
+                return measure(groups, total, scratch);
+            }
+            weigh_dispatched(reference.cells(), others, weights, total, found);
+        }
+    }
+    measure(groups, total, scratch)
+}
+
+/// The portable weighing, compiled for AVX2 and FMA where the processor has them
+/// (`mul_add` is one instruction there, a library call otherwise; the same bits).
+fn weigh_dispatched(
+    reference: &[LogOdds; TILE_CELLS],
+    others: &[(&Tile, f64)],
+    weights: Weights,
+    total: f64,
+    found: &mut Found,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        struct Weigh<'a, 'b>(
+            &'a [LogOdds; TILE_CELLS],
+            &'a [(&'b Tile, f64)],
+            Weights,
+            f64,
+            &'a mut Found,
+        );
+        impl pulp::NullaryFnOnce for Weigh<'_, '_> {
+            type Output = ();
+            #[inline(always)]
+            fn call(self) {
+                weigh_portable(self.0, self.1, self.2, self.3, self.4, None);
+            }
+        }
+        return simd.vectorize(Weigh(reference, others, weights, total, found));
+    }
+    weigh_portable(reference, others, weights, total, found, None);
+}
+
+/// Bit `c` set where `cells[c] == reference[c]`.
+#[inline(always)]
+fn equal_mask(cells: &[LogOdds; ROW], reference: &[LogOdds; ROW]) -> u64 {
+    cells
+        .iter()
+        .zip(reference)
+        .enumerate()
+        .fold(0u64, |mask, (c, (a, b))| mask | (((a == b) as u64) << c))
+}
+
+/// Weighs an index's rows (the module docs' definition), leaving in `found` what
+/// [`measure`] needs, and the cell values in `out` if given.
+#[inline(always)]
+fn weigh_portable(
+    reference: &[LogOdds; TILE_CELLS],
+    others: &[(&Tile, f64)],
+    weights: Weights,
+    total: f64,
+    found: &mut Found,
+    mut out: Option<&mut [f32; TILE_CELLS]>,
+) {
+    let p_table = p_occupied_table();
+    let (reference_rows, _) = reference.as_chunks::<ROW>();
+    for (row, reference_row) in reference_rows.iter().enumerate() {
+        let mut sums = [0.0f64; ROW];
+        let mut on_reference = weights.reference;
+        let mut pure = u64::MAX;
+        for &(tile, weight) in others {
+            let cells = &tile.cells().as_chunks::<ROW>().0[row];
+            let equal = equal_mask(cells, reference_row);
+            pure &= equal;
+            if equal == u64::MAX {
+                on_reference += weight;
+                continue;
+            }
+            for (s, &v) in sums.iter_mut().zip(cells) {
+                *s = weight.mul_add(p_table[v as u8 as usize] as f64, *s);
+            }
+        }
+        let mut out_row = out
+            .as_deref_mut()
+            .map(|o| &mut o.as_chunks_mut::<ROW>().0[row]);
+        for &column in &PERM {
+            let c = column as usize;
+            let v = reference_row[c];
+            if pure >> c & 1 == 1 {
+                found.pure[found.pure_len] = v;
+                found.pure_len += 1;
+                if let Some(o) = out_row.as_deref_mut() {
+                    o[c] = pure_value(total, v);
+                }
+                continue;
+            }
+            found.weighed += 1;
+            let reference_p = p_table[v as u8 as usize];
+            let p =
+                (on_reference.mul_add(reference_p as f64, sums[c]) + weights.half_missing) as f32;
+            if let Some(o) = out_row.as_deref_mut() {
+                o[c] = p;
+            }
+            if (p - 0.5).abs() > OBSERVED_TOLERANCE {
+                if p == reference_p {
+                    found.exact[v as u8 as usize] += 1;
+                } else {
+                    found.pending[found.pending_len] = p;
+                    found.pending_len += 1;
+                }
+            } else {
+                found.unobserved += 1;
+            }
+        }
+    }
+}
+
+/// The figures of an index from its weighing: pure cells by value, table-exact cells by
+/// value, the others through one vectorised pass of logarithms.
+fn measure(groups: &[(&Tile, f64)], total: f64, scratch: &mut Scratch) -> TileOutcome {
+    let p_table = p_occupied_table();
+    let entropy = entropy_table_bits();
+    let found = &scratch.found;
+    let memo = &mut scratch.memo;
+    let mut counts = [[0u32; 256]; 4];
+    histogram(&found.pure[..found.pure_len], &mut counts);
+    let mut em = CellSums::default();
+    for value in 0..256 {
+        let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
+        if n == 0 {
+            continue;
+        }
+        let p = pure_value(total, value as u8 as LogOdds);
+        if (p - 0.5).abs() > OBSERVED_TOLERANCE {
+            let h = if p == p_table[value] {
+                entropy[value]
+            } else {
+                memo.entropy_bits(p)
+            };
+            em.entropy_bits += n as f64 * h;
+            em.information_bits += n as f64 * (1.0 - h);
+            em.observed_cells += n as u64;
+        } else {
+            em.entropy_bits += n as f64;
+        }
+    }
+    for (value, &n) in found.exact.iter().enumerate() {
+        if n > 0 {
+            let h = entropy[value];
+            em.entropy_bits += n as f64 * h;
+            em.information_bits += n as f64 * (1.0 - h);
+            em.observed_cells += n as u64;
+        }
+    }
+    let pending = &found.pending[..found.pending_len];
+    let logged = entropy_sum_bits(pending);
+    em.entropy_bits += logged + found.unobserved as f64;
+    em.information_bits += pending.len() as f64 - logged;
+    em.observed_cells += pending.len() as u64;
+    em.cells = TILE_CELLS as u64;
+    TileOutcome {
+        em,
+        // Each tile's information sum sits just after its cells (`Tile` is laid out in
+        // declaration order), which the hardware brought in as the cells streamed
+        // past.
+        particle_information_bits: weighted_information_bits(groups),
+        summarized: false,
+        weighed_cells: found.weighed,
+    }
+}
+
+/// `Σ_g W_g I(tile_g)` from the tiles' own information sums
+/// ([`Tile::information_bits`], kept by their writes as exact integers, so a tile
+/// rewritten at every step costs nothing to ask). The weights of tiles with the same
+/// sum are added first (in group order), so tiles holding the same cells give
+/// bitwise what one tile holding them with the summed weight gives.
+fn weighted_information_bits(groups: &[(&Tile, f64)]) -> f64 {
+    let mut by_information: Vec<(f64, f64)> = Vec::with_capacity(groups.len());
+    for &(tile, weight) in groups {
+        let information = tile.information_bits();
+        match by_information
+            .iter_mut()
+            .find(|(i, _)| i.to_bits() == information.to_bits())
+        {
+            Some((_, w)) => *w += weight,
+            None => by_information.push((information, weight)),
+        }
+    }
+    by_information.iter().fold(0.0, |sum, &(i, w)| sum + w * i)
+}
+
+/// The portable build, whatever the processor offers: what the tests compare the
+/// vector build with.
+#[cfg(test)]
+pub(super) fn expected_tile_portable(
+    groups: &[(&Tile, f64)],
+    scratch: &mut Scratch,
+) -> TileOutcome {
+    let mut out = Box::new([0.0f32; TILE_CELLS]);
+    expected_tile(groups, Some(&mut out), scratch)
+}

@@ -104,13 +104,41 @@ fn floored_entropy(eigenvalues: &[f64], min_std_dev: f64) -> f64 {
 ///            gaussian_entropy_2d(&one_mm, DEFAULT_MIN_STD_DEV));
 /// ```
 pub fn gaussian_entropy_2d(cov: &[[f64; 2]; 2], min_std_dev: f64) -> f64 {
+    let f = min_std_dev * min_std_dev;
+    let (a00, a11) = (cov[0][0] - f, cov[1][1] - f);
+    let a01 = 0.5 * (cov[0][1] + cov[1][0]);
+    // Σ − f²I positive definite (Sylvester): every principal variance is above the
+    // floor, so the entropy is ½ ln((2πe)² |Σ|), without the eigenvalues.
+    if a00 > 0.0 && a00 * a11 - a01 * a01 > 0.0 {
+        let det = cov[0][0] * cov[1][1] - a01 * a01;
+        return 0.5 * (2.0 * (TAU * E).ln() + det.ln());
+    }
     floored_entropy(&symmetric_eigenvalues_2d(cov), min_std_dev)
 }
 
 /// Entropy of a 3-D Gaussian (e.g. a pose x, y, θ), nats (eq. 12), with every
 /// principal standard deviation raised to at least `min_std_dev`. With mixed units
 /// (metres and radians) the one floor applies to both: 1e-3 is 1 mm and 1 mrad.
+///
+/// Where no principal variance is below the floor it is `½ ln((2πe)³ |Σ|)`, from the
+/// determinant, which is also more accurate than the eigenvalues on ill-conditioned
+/// covariances; otherwise from the floored eigenvalues.
 pub fn gaussian_entropy_3d(cov: &[[f64; 3]; 3], min_std_dev: f64) -> f64 {
+    let f = min_std_dev * min_std_dev;
+    let sym = |r: usize, k: usize| 0.5 * (cov[r][k] + cov[k][r]);
+    let (s01, s02, s12) = (sym(0, 1), sym(0, 2), sym(1, 2));
+    let det3 = |d: [f64; 3]| {
+        d[0] * (d[1] * d[2] - s12 * s12) - s01 * (s01 * d[2] - s12 * s02)
+            + s02 * (s01 * s12 - d[1] * s02)
+    };
+    let shifted = [cov[0][0] - f, cov[1][1] - f, cov[2][2] - f];
+    // As in 2-D: where Σ − f²I is positive definite no eigenvalue is floored, and
+    // ln |Σ| is their logarithms' sum (a fifth of the path entropy's cost on intel
+    // went to the eigenvalues' trigonometry).
+    if shifted[0] > 0.0 && shifted[0] * shifted[1] - s01 * s01 > 0.0 && det3(shifted) > 0.0 {
+        let det = det3([cov[0][0], cov[1][1], cov[2][2]]);
+        return 0.5 * (3.0 * (TAU * E).ln() + det.ln());
+    }
     floored_entropy(&symmetric_eigenvalues_3d(cov), min_std_dev)
 }
 
@@ -232,6 +260,64 @@ pub fn fit_pose_gaussian(poses: &[Pose2], weights: &[f64]) -> Result<PoseGaussia
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Where no principal variance is floored the entropies come from the
+        /// determinant; they must be the eigenvalues' entropies (on matrices whose
+        /// condition, below 10⁴, leaves the eigenvalues accurate), with no jump at
+        /// the floor, where the eigenvalues take over.
+        #[test]
+        fn the_determinant_shortcut_is_the_eigenvalue_entropy(
+            rotation in prop::array::uniform3(-3.2f64..3.2),
+            log_std in prop::array::uniform3(-6.0f64..-1.5),
+            floor in prop::sample::select(vec![0.0, 1e-4, 1e-3, 1e-2]),
+        ) {
+            // Σ = R diag(σ²) Rᵀ with R from three angles.
+            let [a, b, c] = rotation;
+            let rz = |t: f64| [[t.cos(), -t.sin(), 0.0], [t.sin(), t.cos(), 0.0], [0.0, 0.0, 1.0]];
+            let rx = |t: f64| [[1.0, 0.0, 0.0], [0.0, t.cos(), -t.sin()], [0.0, t.sin(), t.cos()]];
+            let mul = |p: [[f64; 3]; 3], q: [[f64; 3]; 3]| {
+                let mut m = [[0.0; 3]; 3];
+                for r in 0..3 {
+                    for k in 0..3 {
+                        m[r][k] = (0..3).map(|j| p[r][j] * q[j][k]).sum();
+                    }
+                }
+                m
+            };
+            let rot = mul(mul(rz(a), rx(b)), rz(c));
+            let var = log_std.map(|l| (2.0 * l).exp());
+            let mut cov = [[0.0; 3]; 3];
+            for r in 0..3 {
+                for k in 0..3 {
+                    cov[r][k] = (0..3).map(|j| rot[r][j] * var[j] * rot[k][j]).sum();
+                }
+            }
+            let by_eigenvalues = floored_entropy(&symmetric_eigenvalues_3d(&cov), floor);
+            prop_assert!((gaussian_entropy_3d(&cov, floor) - by_eigenvalues).abs() < 1e-6);
+            let planar = [[cov[0][0], cov[0][1]], [cov[1][0], cov[1][1]]];
+            let by_eigenvalues = floored_entropy(&symmetric_eigenvalues_2d(&planar), floor);
+            prop_assert!((gaussian_entropy_2d(&planar, floor) - by_eigenvalues).abs() < 1e-6);
+        }
+    }
+
+    /// On an ill-conditioned covariance (variances 1, 2.4·10⁻⁷ and 1.6·10⁻⁸) the
+    /// determinant gives the entropy within 2·10⁻¹¹ nats of its value to 50 digits
+    /// (mpmath, from these same `f64` entries); the trigonometric eigenvalues are off
+    /// by 7·10⁻⁴.
+    #[test]
+    fn the_determinant_is_accurate_where_the_eigenvalues_are_not() {
+        let cov = [
+            [0.710955228912154, 0.4533187474821892, 0.0],
+            [0.4533187474821892, 0.28904478691861124, 0.0],
+            [0.0, 0.0, 2.4457651256100955e-7],
+        ];
+        let exact = -12.335_708_533_718_578_8;
+        assert!((gaussian_entropy_3d(&cov, 0.0) - exact).abs() < 2e-11);
+        let by_eigenvalues = floored_entropy(&symmetric_eigenvalues_3d(&cov), 0.0);
+        assert!((by_eigenvalues - exact).abs() > 1e-4);
+    }
 
     #[test]
     fn chi_square_constant_matches_its_formula() {

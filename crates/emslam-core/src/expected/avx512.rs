@@ -146,6 +146,10 @@ fn finish_row(
 ) {
     // SAFETY: see `lookup`; the stores are bounded as stated at each.
     unsafe {
+        if pure_mask == u64::MAX {
+            found.add_pure_row(reference_row);
+            return;
+        }
         let values = _mm512_loadu_si512(reference_row.as_ptr().cast());
         // At most 64 of the 4 096 cells are stored from `pure_len`, which counts the
         // pure cells of the rows before this one.
@@ -155,9 +159,6 @@ fn finish_row(
             values,
         );
         found.pure_len += pure_mask.count_ones() as usize;
-        if pure_mask == u64::MAX {
-            return;
-        }
         let weighed = !pure_mask;
         found.weighed += weighed.count_ones() as u64;
         let half = _mm512_set1_ps(0.5);
@@ -190,6 +191,7 @@ fn finish_row(
             while exact != 0 {
                 let column = PERM[16 * q + exact.trailing_zeros() as usize] as usize;
                 found.exact[reference_row[column] as u8 as usize] += 1;
+                found.exact_cells += 1;
                 exact &= exact - 1;
             }
         }

@@ -72,6 +72,8 @@ pub(super) struct Scratch {
     exact_total: Option<u64>,
     /// The weighing's results, filled from the front.
     pub(super) found: Found,
+    /// The tiles' information sums with their summed weights.
+    by_information: Vec<(f64, f64)>,
 }
 
 /// What the weighing of one tile index leaves for [`expected_tile`] to measure.
@@ -79,13 +81,18 @@ pub(super) struct Found {
     /// Values of the pure cells, to be counted by value.
     pub pure: Box<[LogOdds; TILE_CELLS]>,
     pub pure_len: usize,
+    /// Pure cells of rows holding one value throughout (empty space, unknown
+    /// space), counted by that value without being copied out: counting the others
+    /// one by one was most of the figures' cost on intel.
+    pub uniform: Box<[u32; 256]>,
     /// Expected values of the other observed cells whose entropy is not in the table,
     /// in row order and within a row in [`PERM`] order.
     pub pending: Box<[f32; TILE_CELLS]>,
     pub pending_len: usize,
     /// Cells (not pure) whose expected value is exactly their reference value's table
-    /// probability, by that value.
+    /// probability, by that value, and how many there are.
     pub exact: Box<[u32; 256]>,
+    pub exact_cells: u32,
     /// Cells (not pure) within [`OBSERVED_TOLERANCE`] of ½.
     pub unobserved: u64,
     /// Cells that are not pure.
@@ -97,12 +104,15 @@ impl Scratch {
         Scratch {
             memo: EntropyMemo::new(),
             exact_total: None,
+            by_information: Vec::new(),
             found: Found {
                 pure: Box::new([0; TILE_CELLS]),
                 pure_len: 0,
+                uniform: Box::new([0; 256]),
                 pending: Box::new([0.0; TILE_CELLS]),
                 pending_len: 0,
                 exact: Box::new([0; 256]),
+                exact_cells: 0,
                 unobserved: 0,
                 weighed: 0,
             },
@@ -124,10 +134,23 @@ impl Scratch {
 }
 
 impl Found {
+    /// Counts a row of pure cells by value.
+    #[inline(always)]
+    pub(super) fn add_pure_row(&mut self, values: &[LogOdds; ROW]) {
+        if values.iter().all(|&v| v == values[0]) {
+            self.uniform[values[0] as u8 as usize] += ROW as u32;
+        } else {
+            self.pure[self.pure_len..self.pure_len + ROW].copy_from_slice(values);
+            self.pure_len += ROW;
+        }
+    }
+
     fn clear(&mut self) {
         self.pure_len = 0;
+        self.uniform.fill(0);
         self.pending_len = 0;
         self.exact.fill(0);
+        self.exact_cells = 0;
         self.unobserved = 0;
         self.weighed = 0;
     }
@@ -213,7 +236,10 @@ pub(super) fn expected_tile(
         }
         return TileOutcome {
             em: reference.summary().into(),
-            particle_information_bits: weighted_information_bits(groups),
+            particle_information_bits: weighted_information_bits(
+                groups,
+                &mut scratch.by_information,
+            ),
             summarized: true,
             weighed_cells: 0,
         };
@@ -309,6 +335,15 @@ fn weigh_portable(
         let mut out_row = out
             .as_deref_mut()
             .map(|o| &mut o.as_chunks_mut::<ROW>().0[row]);
+        if pure == u64::MAX {
+            found.add_pure_row(reference_row);
+            if let Some(o) = out_row {
+                for (p, &v) in o.iter_mut().zip(reference_row) {
+                    *p = pure_value(total, v);
+                }
+            }
+            continue;
+        }
         for &column in &PERM {
             let c = column as usize;
             let v = reference_row[c];
@@ -330,6 +365,7 @@ fn weigh_portable(
             if (p - 0.5).abs() > OBSERVED_TOLERANCE {
                 if p == reference_p {
                     found.exact[v as u8 as usize] += 1;
+                    found.exact_cells += 1;
                 } else {
                     found.pending[found.pending_len] = p;
                     found.pending_len += 1;
@@ -352,7 +388,11 @@ fn measure(groups: &[(&Tile, f64)], total: f64, scratch: &mut Scratch) -> TileOu
     histogram(&found.pure[..found.pure_len], &mut counts);
     let mut em = CellSums::default();
     for value in 0..256 {
-        let n = counts[0][value] + counts[1][value] + counts[2][value] + counts[3][value];
+        let n = counts[0][value]
+            + counts[1][value]
+            + counts[2][value]
+            + counts[3][value]
+            + found.uniform[value];
         if n == 0 {
             continue;
         }
@@ -371,7 +411,7 @@ fn measure(groups: &[(&Tile, f64)], total: f64, scratch: &mut Scratch) -> TileOu
         }
     }
     for (value, &n) in found.exact.iter().enumerate() {
-        if n > 0 {
+        if found.exact_cells > 0 && n > 0 {
             let h = entropy[value];
             em.entropy_bits += n as f64 * h;
             em.information_bits += n as f64 * (1.0 - h);
@@ -389,7 +429,7 @@ fn measure(groups: &[(&Tile, f64)], total: f64, scratch: &mut Scratch) -> TileOu
         // Each tile's information sum sits just after its cells (`Tile` is laid out in
         // declaration order), which the hardware brought in as the cells streamed
         // past.
-        particle_information_bits: weighted_information_bits(groups),
+        particle_information_bits: weighted_information_bits(groups, &mut scratch.by_information),
         summarized: false,
         weighed_cells: found.weighed,
     }
@@ -400,8 +440,8 @@ fn measure(groups: &[(&Tile, f64)], total: f64, scratch: &mut Scratch) -> TileOu
 /// rewritten at every step costs nothing to ask). The weights of tiles with the same
 /// sum are added first (in group order), so tiles holding the same cells give
 /// bitwise what one tile holding them with the summed weight gives.
-fn weighted_information_bits(groups: &[(&Tile, f64)]) -> f64 {
-    let mut by_information: Vec<(f64, f64)> = Vec::with_capacity(groups.len());
+fn weighted_information_bits(groups: &[(&Tile, f64)], by_information: &mut Vec<(f64, f64)>) -> f64 {
+    by_information.clear();
     for &(tile, weight) in groups {
         let information = tile.information_bits();
         match by_information

@@ -313,7 +313,7 @@ mod tests {
             [0.4533187474821892, 0.28904478691861124, 0.0],
             [0.0, 0.0, 2.4457651256100955e-7],
         ];
-        let exact = -12.335_708_533_718_578_8;
+        let exact = -12.335_708_533_718_58;
         assert!((gaussian_entropy_3d(&cov, 0.0) - exact).abs() < 2e-11);
         let by_eigenvalues = floored_entropy(&symmetric_eigenvalues_3d(&cov), 0.0);
         assert!((by_eigenvalues - exact).abs() > 1e-4);

@@ -250,16 +250,12 @@ pub(super) fn expected_tile(
     };
     let found = &mut scratch.found;
     found.clear();
-    match out {
-        Some(out) => weigh_portable(reference.cells(), others, weights, total, found, Some(out)),
-        None => {
-            #[cfg(target_arch = "x86_64")]
-            if super::avx512::weigh(reference.cells(), others, weights, found) {
-                return measure(groups, total, scratch);
-            }
-            weigh_dispatched(reference.cells(), others, weights, total, found);
-        }
+    // The vector build measures; a stored map is filled by the portable one.
+    #[cfg(target_arch = "x86_64")]
+    if out.is_none() && super::avx512::weigh(reference.cells(), others, weights, found) {
+        return measure(groups, total, scratch);
     }
+    weigh_dispatched(reference.cells(), others, weights, total, found, out);
     measure(groups, total, scratch)
 }
 
@@ -271,6 +267,7 @@ fn weigh_dispatched(
     weights: Weights,
     total: f64,
     found: &mut Found,
+    out: Option<&mut [f32; TILE_CELLS]>,
 ) {
     #[cfg(target_arch = "x86_64")]
     if let Some(simd) = pulp::x86::V3::try_new() {
@@ -280,17 +277,18 @@ fn weigh_dispatched(
             Weights,
             f64,
             &'a mut Found,
+            Option<&'a mut [f32; TILE_CELLS]>,
         );
         impl pulp::NullaryFnOnce for Weigh<'_, '_> {
             type Output = ();
             #[inline(always)]
             fn call(self) {
-                weigh_portable(self.0, self.1, self.2, self.3, self.4, None);
+                weigh_portable(self.0, self.1, self.2, self.3, self.4, self.5);
             }
         }
-        return simd.vectorize(Weigh(reference, others, weights, total, found));
+        return simd.vectorize(Weigh(reference, others, weights, total, found, out));
     }
-    weigh_portable(reference, others, weights, total, found, None);
+    weigh_portable(reference, others, weights, total, found, out);
 }
 
 /// Bit `c` set where `cells[c] == reference[c]`.

@@ -83,10 +83,12 @@ pub(super) fn prefetch_start(groups: &[(&Tile, f64)]) {
 
 /// The probabilities of 64 cells' values, as four vectors of 16 `f32` in [`PERM`]
 /// order.
+///
+/// # Safety
+/// The processor must have the features [`weigh_vbmi`] enables (its only caller).
 #[inline(always)]
-fn lookup(values: __m512i, planes: &[[__m512i; 4]; 4]) -> [__m512; 4] {
-    // SAFETY (of the intrinsics below, here and in the other helpers): they are only
-    // reached from `weigh_vbmi`, whose features were detected.
+unsafe fn lookup(values: __m512i, planes: &[[__m512i; 4]; 4]) -> [__m512; 4] {
+    // SAFETY: the caller guarantees the features (see # Safety).
     unsafe {
         let high = _mm512_movepi8_mask(values);
         let b: [__m512i; 4] = std::array::from_fn(|j| {
@@ -111,9 +113,12 @@ fn lookup(values: __m512i, planes: &[[__m512i; 4]; 4]) -> [__m512; 4] {
 }
 
 /// The lower and upper eight lanes of `v`, as `f64`.
+///
+/// # Safety
+/// The processor must have the features [`weigh_vbmi`] enables (its only caller).
 #[inline(always)]
-fn widen(v: __m512) -> (__m512d, __m512d) {
-    // SAFETY: see `lookup`.
+unsafe fn widen(v: __m512) -> (__m512d, __m512d) {
+    // SAFETY: the caller guarantees the features (see # Safety).
     unsafe {
         let low = _mm512_cvtps_pd(_mm512_castps512_ps256(v));
         let high = _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(
@@ -134,8 +139,11 @@ const QUARTER_COLUMNS: [u64; 4] = [
 
 /// The figures of one row from its sums (`Σ W_g p` over the tiles whose row differs,
 /// 64 cells in [`PERM`] order as eight vectors), into `found`.
+///
+/// # Safety
+/// The processor must have the features [`weigh_vbmi`] enables (its only caller).
 #[inline(always)]
-fn finish_row(
+unsafe fn finish_row(
     reference_row: &[LogOdds; ROW],
     sums: &[__m512d; 8],
     on_reference: f64,
@@ -144,7 +152,8 @@ fn finish_row(
     planes: &[[__m512i; 4]; 4],
     found: &mut Found,
 ) {
-    // SAFETY: see `lookup`; the stores are bounded as stated at each.
+    // SAFETY: the caller guarantees the features (see # Safety); the stores are
+    // bounded as stated at each.
     unsafe {
         if pure_mask == u64::MAX {
             found.add_pure_row(reference_row);
@@ -199,10 +208,13 @@ fn finish_row(
 }
 
 /// `fma(w, p, sums)` for the 64 probabilities `p` of a row (four `f32` vectors).
+///
+/// # Safety
+/// The processor must have the features [`weigh_vbmi`] enables (its only caller).
 #[inline(always)]
-fn add_row(sums: &mut [__m512d; 8], w: __m512d, p: &[__m512; 4]) {
-    // SAFETY: see `lookup`. (A loop: spelled out, the sums stayed in registers and yet
-    // cost 1.03–1.06 times the CPU.)
+unsafe fn add_row(sums: &mut [__m512d; 8], w: __m512d, p: &[__m512; 4]) {
+    // SAFETY: the caller guarantees the features (see # Safety). (A loop: spelled out,
+    // the sums stayed in registers and yet cost 1.03–1.06 times the CPU.)
     unsafe {
         for (q, &p) in p.iter().enumerate() {
             let (low, high) = widen(p);
@@ -266,16 +278,20 @@ unsafe fn weigh_vbmi(
                 on_reference += weight;
                 continue;
             }
-            add_row(&mut sums, _mm512_set1_pd(weight), &lookup(cells, &planes));
+            // SAFETY: this function's features are the helpers' (# Safety).
+            unsafe { add_row(&mut sums, _mm512_set1_pd(weight), &lookup(cells, &planes)) };
         }
-        finish_row(
-            reference_row,
-            &sums,
-            on_reference,
-            pure,
-            half_missing,
-            &planes,
-            found,
-        );
+        // SAFETY: as above.
+        unsafe {
+            finish_row(
+                reference_row,
+                &sums,
+                on_reference,
+                pure,
+                half_missing,
+                &planes,
+                found,
+            )
+        };
     }
 }

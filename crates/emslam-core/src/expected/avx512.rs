@@ -250,7 +250,7 @@ unsafe fn weigh_vbmi(
         std::array::from_fn(|k| unsafe { _mm512_loadu_si512(PLANES[j][64 * k..].as_ptr().cast()) })
     });
     let (reference_rows, _) = reference.as_chunks::<ROW>();
-    let half_missing = _mm512_set1_pd(weights.half_missing);
+    let half_missing = _mm512_set1_pd(weights.half_missing());
     let load = |row: &[LogOdds; ROW]| -> __m512i {
         // SAFETY: a row is 64 bytes.
         unsafe { _mm512_loadu_si512(row.as_ptr().cast()) }

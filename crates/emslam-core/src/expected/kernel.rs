@@ -161,8 +161,15 @@ impl Found {
 pub(super) struct Weights {
     /// The reference's own weight, where every row's `W_on_r` starts.
     pub reference: f64,
+    /// `S`, the summed weight of every tile held at the index.
+    pub total: f64,
+}
+
+impl Weights {
     /// `½ (1 − S)`: the particles that hold no tile here.
-    pub half_missing: f64,
+    pub(super) fn half_missing(self) -> f64 {
+        half_missing(self.total)
+    }
 }
 
 /// `½ (1 − S)` for a total weight `S`.
@@ -246,7 +253,7 @@ pub(super) fn expected_tile(
     }
     let weights = Weights {
         reference: reference_weight,
-        half_missing: half_missing(total),
+        total,
     };
     let found = &mut scratch.found;
     found.clear();
@@ -255,7 +262,7 @@ pub(super) fn expected_tile(
     if out.is_none() && super::avx512::weigh(reference.cells(), others, weights, found) {
         return measure(groups, total, scratch);
     }
-    weigh_dispatched(reference.cells(), others, weights, total, found, out);
+    weigh_dispatched(reference.cells(), others, weights, found, out);
     measure(groups, total, scratch)
 }
 
@@ -265,7 +272,6 @@ fn weigh_dispatched(
     reference: &[LogOdds; TILE_CELLS],
     others: &[(&Tile, f64)],
     weights: Weights,
-    total: f64,
     found: &mut Found,
     out: Option<&mut [f32; TILE_CELLS]>,
 ) {
@@ -275,7 +281,6 @@ fn weigh_dispatched(
             &'a [LogOdds; TILE_CELLS],
             &'a [(&'b Tile, f64)],
             Weights,
-            f64,
             &'a mut Found,
             Option<&'a mut [f32; TILE_CELLS]>,
         );
@@ -283,12 +288,12 @@ fn weigh_dispatched(
             type Output = ();
             #[inline(always)]
             fn call(self) {
-                weigh_portable(self.0, self.1, self.2, self.3, self.4, self.5);
+                weigh_portable(self.0, self.1, self.2, self.3, self.4);
             }
         }
-        return simd.vectorize(Weigh(reference, others, weights, total, found, out));
+        return simd.vectorize(Weigh(reference, others, weights, found, out));
     }
-    weigh_portable(reference, others, weights, total, found, out);
+    weigh_portable(reference, others, weights, found, out);
 }
 
 /// Bit `c` set where `cells[c] == reference[c]`.
@@ -308,11 +313,11 @@ fn weigh_portable(
     reference: &[LogOdds; TILE_CELLS],
     others: &[(&Tile, f64)],
     weights: Weights,
-    total: f64,
     found: &mut Found,
     mut out: Option<&mut [f32; TILE_CELLS]>,
 ) {
     let p_table = p_occupied_table();
+    let (total, half_missing) = (weights.total, weights.half_missing());
     let (reference_rows, _) = reference.as_chunks::<ROW>();
     for (row, reference_row) in reference_rows.iter().enumerate() {
         let mut sums = [0.0f64; ROW];
@@ -355,8 +360,7 @@ fn weigh_portable(
             }
             found.weighed += 1;
             let reference_p = p_table[v as u8 as usize];
-            let p =
-                (on_reference.mul_add(reference_p as f64, sums[c]) + weights.half_missing) as f32;
+            let p = (on_reference.mul_add(reference_p as f64, sums[c]) + half_missing) as f32;
             if let Some(o) = out_row.as_deref_mut() {
                 o[c] = p;
             }

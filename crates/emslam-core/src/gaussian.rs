@@ -86,7 +86,13 @@ pub fn symmetric_eigenvalues_3d(m: &[[f64; 3]; 3]) -> [f64; 3] {
 fn floored_entropy(eigenvalues: &[f64], min_std_dev: f64) -> f64 {
     let floor = min_std_dev * min_std_dev;
     let log_det: f64 = eigenvalues.iter().map(|&l| l.max(floor).ln()).sum();
-    0.5 * (eigenvalues.len() as f64 * (TAU * E).ln() + log_det)
+    entropy_of_log_det(eigenvalues.len(), log_det)
+}
+
+/// Entropy (nats) of an `n`-D Gaussian whose covariance has log-determinant `log_det`:
+/// `½ (n ln(2πe) + ln |Σ|)`.
+fn entropy_of_log_det(n: usize, log_det: f64) -> f64 {
+    0.5 * (n as f64 * (TAU * E).ln() + log_det)
 }
 
 /// Entropy of a 2-D Gaussian, nats (eq. 12), with every principal standard deviation
@@ -105,13 +111,13 @@ fn floored_entropy(eigenvalues: &[f64], min_std_dev: f64) -> f64 {
 /// ```
 pub fn gaussian_entropy_2d(cov: &[[f64; 2]; 2], min_std_dev: f64) -> f64 {
     let f = min_std_dev * min_std_dev;
-    let (a00, a11) = (cov[0][0] - f, cov[1][1] - f);
-    let a01 = 0.5 * (cov[0][1] + cov[1][0]);
+    let s01 = 0.5 * (cov[0][1] + cov[1][0]);
+    let det2 = |d: [f64; 2]| d[0] * d[1] - s01 * s01;
+    let shifted = [cov[0][0] - f, cov[1][1] - f];
     // Σ − f²I positive definite (Sylvester): every principal variance is above the
     // floor, so the entropy is ½ ln((2πe)² |Σ|), without the eigenvalues.
-    if a00 > 0.0 && a00 * a11 - a01 * a01 > 0.0 {
-        let det = cov[0][0] * cov[1][1] - a01 * a01;
-        return 0.5 * (2.0 * (TAU * E).ln() + det.ln());
+    if shifted[0] > 0.0 && det2(shifted) > 0.0 {
+        return entropy_of_log_det(2, det2([cov[0][0], cov[1][1]]).ln());
     }
     floored_entropy(&symmetric_eigenvalues_2d(cov), min_std_dev)
 }
@@ -133,11 +139,10 @@ pub fn gaussian_entropy_3d(cov: &[[f64; 3]; 3], min_std_dev: f64) -> f64 {
     };
     let shifted = [cov[0][0] - f, cov[1][1] - f, cov[2][2] - f];
     // As in 2-D: where Σ − f²I is positive definite no eigenvalue is floored, and
-    // ln |Σ| is their logarithms' sum (a fifth of the path entropy's cost on intel
-    // went to the eigenvalues' trigonometry).
+    // ln |Σ| is their logarithms' sum (0.96 of intel's measures' CPU against the
+    // eigenvalues' trigonometry).
     if shifted[0] > 0.0 && shifted[0] * shifted[1] - s01 * s01 > 0.0 && det3(shifted) > 0.0 {
-        let det = det3([cov[0][0], cov[1][1], cov[2][2]]);
-        return 0.5 * (3.0 * (TAU * E).ln() + det.ln());
+        return entropy_of_log_det(3, det3([cov[0][0], cov[1][1], cov[2][2]]).ln());
     }
     floored_entropy(&symmetric_eigenvalues_3d(cov), min_std_dev)
 }

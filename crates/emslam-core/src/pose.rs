@@ -12,7 +12,14 @@ use std::ops::Mul;
 /// Wraps an angle in radians into `(-π, π]`.
 #[inline]
 pub fn normalize_angle(theta: f64) -> f64 {
-    let mut a = theta % TAU;
+    // `%` is exact and leaves an angle below a turn as it is, so the library call
+    // (most of this function's cost, on every pose of every update's path walk) is
+    // only needed beyond a turn.
+    let mut a = if theta.abs() < TAU {
+        theta
+    } else {
+        theta % TAU
+    };
     if a <= -PI {
         a += TAU;
     } else if a > PI {
@@ -153,6 +160,24 @@ mod tests {
             let a = normalize_angle(t);
             prop_assert!(a > -PI - 1e-12 && a <= PI + 1e-12);
             prop_assert!((a.sin() - t.sin()).abs() < 1e-6 && (a.cos() - t.cos()).abs() < 1e-6);
+        }
+
+        /// Skipping the remainder below a turn changes no bit: `%` leaves those
+        /// angles as they are (the edges ±π, ±2π and a turn's neighbours included).
+        #[test]
+        fn wrapping_below_a_turn_is_the_remainders_wrapping(
+            t in proptest::prop_oneof![
+                -20.0..20.0f64,
+                proptest::sample::select(vec![PI, -PI, TAU, -TAU, TAU.next_down(), (-TAU).next_up(), 0.0, -0.0]),
+            ]
+        ) {
+            let mut b = t % TAU;
+            if b <= -PI {
+                b += TAU;
+            } else if b > PI {
+                b -= TAU;
+            }
+            prop_assert_eq!(normalize_angle(t).to_bits(), b.to_bits());
         }
     }
 

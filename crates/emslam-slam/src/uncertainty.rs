@@ -537,17 +537,21 @@ fn level_entropies(
             p.y - origin.y,
             scale * normalize_angle(p.theta - origin.theta),
         ];
+        // The upper triangle only: the matrix is symmetric, and a third of this
+        // walk's cost was the other.
         for r in 0..3 {
-            mean[r] += w * d[r];
-            for k in 0..3 {
-                second[r][k] += w * d[r] * d[k];
+            let wd = w * d[r];
+            mean[r] += wd;
+            for k in r..3 {
+                second[r][k] += wd * d[k];
             }
         }
     }
     let mut cov = [[0.0f64; 3]; 3];
     for r in 0..3 {
-        for k in 0..3 {
+        for k in r..3 {
             cov[r][k] = second[r][k] - mean[r] * mean[k];
+            cov[k][r] = cov[r][k];
         }
     }
     let floor = config.path_min_std_m;

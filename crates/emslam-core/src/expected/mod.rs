@@ -347,44 +347,66 @@ pub struct ExpectedMapSummary {
 
 /// The tiles' jobs of an expected map: for every tile index held by a particle with
 /// non-zero weight, its distinct tiles with their summed weights.
+///
+/// Indices in row-major order, and at each index the particles in order, so the
+/// jobs and their groups never depend on pointer addresses. The indices are walked
+/// over the union of the grids' slot rectangles, asking every weighted grid for its
+/// tile at each: the grids' own slot walks cost as much, and the order comes free
+/// (merging the grids' lists by a sort was 8 % of the measures on intel).
 fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, ExpectedMapStats) {
-    let mut references: Vec<(TileIndex, usize, &'a Arc<Tile>)> = Vec::new();
-    for (i, grid) in grids.iter().enumerate() {
-        if w[i] > 0.0 {
-            references.extend(grid.tiles().map(|(t, tile)| (t, i, tile)));
-        }
-    }
-    // Row by row, then by particle: (tile index, particle) is unique, so the order is
-    // total and deterministic; the pointer addresses (which vary between runs) never
-    // decide an order. Each grid lists its tiles row by row already, so the list is
-    // one sorted run per particle, which a stable sort merges in O(n log M) rather
-    // than sorting from scratch (a counting sort over the tiles' rectangle measured
-    // no faster on fr-clinic).
-    references.sort_by_key(|&(t, i, _)| (t.y, t.x, i));
-
+    let weighted: Vec<(&'a OccupancyGrid, f64)> = grids
+        .iter()
+        .zip(w)
+        .filter(|&(_, &wi)| wi > 0.0)
+        .map(|(&g, &wi)| (g, wi))
+        .collect();
+    let span = weighted
+        .iter()
+        .filter_map(|(g, _)| g.tile_span())
+        .reduce(|(lo, hi), (a, b)| {
+            (
+                TileIndex {
+                    x: lo.x.min(a.x),
+                    y: lo.y.min(a.y),
+                },
+                TileIndex {
+                    x: hi.x.max(b.x),
+                    y: hi.y.max(b.y),
+                },
+            )
+        });
     let mut jobs: Vec<TileJob<'a>> = Vec::new();
-    for &(index, particle, tile) in &references {
-        if jobs.last().is_none_or(|j| j.index != index) {
-            jobs.push(TileJob {
-                index,
-                groups: Vec::new(),
-            });
-        }
-        let job = jobs.last_mut().unwrap_or_else(|| unreachable!());
-        // Few distinct tiles live at one index, so a linear search beats hashing.
-        match job
-            .groups
-            .iter_mut()
-            .find(|(g, _)| std::ptr::eq(*g, Arc::as_ptr(tile)))
-        {
-            Some((_, weight)) => *weight += w[particle],
-            None => job.groups.push((&**tile, w[particle])),
+    let mut tile_references = 0;
+    if let Some((lo, hi)) = span {
+        for y in lo.y..=hi.y {
+            for x in lo.x..=hi.x {
+                let index = TileIndex { x, y };
+                let mut groups: Vec<(&'a Tile, f64)> = Vec::new();
+                for &(grid, weight) in &weighted {
+                    let Some(tile) = grid.tile(index) else {
+                        continue;
+                    };
+                    tile_references += 1;
+                    // Few distinct tiles live at one index, so a linear search beats
+                    // hashing.
+                    match groups
+                        .iter_mut()
+                        .find(|(g, _)| std::ptr::eq(*g, Arc::as_ptr(tile)))
+                    {
+                        Some((_, w)) => *w += weight,
+                        None => groups.push((&**tile, weight)),
+                    }
+                }
+                if !groups.is_empty() {
+                    jobs.push(TileJob { index, groups });
+                }
+            }
         }
     }
     let distinct_tiles_visited = jobs.iter().map(|j| j.groups.len()).sum();
     let stats = ExpectedMapStats {
         distinct_tiles_visited,
-        tile_references: references.len(),
+        tile_references,
         cells_visited: (distinct_tiles_visited * TILE_CELLS) as u64,
         summarized_tiles: 0,
         weighed_cells: 0,

@@ -216,6 +216,13 @@ impl OccupancyGrid {
         self.tiles.get(index)
     }
 
+    /// The lowest and highest tile index (inclusive) the grid has room for without
+    /// growing, `None` before its first write: every allocated tile lies between
+    /// them. Constant time, unlike [`OccupancyGrid::tile_bounds`], and possibly wider.
+    pub fn tile_span(&self) -> Option<(TileIndex, TileIndex)> {
+        self.tiles.slot_span()
+    }
+
     /// Number of allocated tiles.
     pub fn allocated_tiles(&self) -> usize {
         self.tiles.allocated()

@@ -503,6 +503,19 @@ impl TileStore {
         })
     }
 
+    /// The first and last tile index (inclusive, row-major) this store has slots
+    /// for, `None` if it has none: every allocated tile lies between them, and
+    /// the answer costs nothing (it may be wider than the allocated tiles' bounds).
+    pub fn slot_span(&self) -> Option<(TileIndex, TileIndex)> {
+        (self.width > 0 && self.height > 0).then(|| {
+            let last = TileIndex {
+                x: self.origin.x + self.width - 1,
+                y: self.origin.y + self.height - 1,
+            };
+            (self.origin, last)
+        })
+    }
+
     /// Number of allocated tiles.
     pub fn allocated(&self) -> usize {
         self.slots.iter().filter(|t| t.is_some()).count()

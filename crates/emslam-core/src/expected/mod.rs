@@ -324,6 +324,18 @@ fn zeroed_tile() -> Box<[f32; TILE_CELLS]> {
 struct TileJob<'a> {
     index: TileIndex,
     groups: Vec<(&'a Tile, f64)>,
+    /// Particles holding a tile here.
+    holders: usize,
+}
+
+impl TileJob<'_> {
+    fn new(index: TileIndex) -> Self {
+        TileJob {
+            index,
+            groups: Vec::new(),
+            holders: 0,
+        }
+    }
 }
 
 /// What one pass over the distinct tiles tells about a particle set: the information
@@ -349,10 +361,7 @@ pub struct ExpectedMapSummary {
 /// non-zero weight, its distinct tiles with their summed weights.
 ///
 /// Indices in row-major order, and at each index the particles in order, so the
-/// jobs and their groups never depend on pointer addresses. The indices are walked
-/// over the union of the grids' slot rectangles, asking every weighted grid for its
-/// tile at each: the grids' own slot walks cost as much, and the order comes free
-/// (merging the grids' lists by a sort was 8 % of the measures on intel).
+/// jobs and their groups never depend on pointer addresses.
 fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, ExpectedMapStats) {
     let weighted: Vec<(&'a OccupancyGrid, f64)> = grids
         .iter()
@@ -360,50 +369,36 @@ fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, E
         .filter(|&(_, &wi)| wi > 0.0)
         .map(|(&g, &wi)| (g, wi))
         .collect();
-    let span = weighted
-        .iter()
-        .filter_map(|(g, _)| g.tile_span())
-        .reduce(|(lo, hi), (a, b)| {
-            (
-                TileIndex {
-                    x: lo.x.min(a.x),
-                    y: lo.y.min(a.y),
-                },
-                TileIndex {
-                    x: hi.x.max(b.x),
-                    y: hi.y.max(b.y),
-                },
-            )
-        });
-    let mut jobs: Vec<TileJob<'a>> = Vec::new();
-    let mut tile_references = 0;
-    if let Some((lo, hi)) = span {
-        for y in lo.y..=hi.y {
-            for x in lo.x..=hi.x {
-                let index = TileIndex { x, y };
-                let mut groups: Vec<(&'a Tile, f64)> = Vec::new();
-                for &(grid, weight) in &weighted {
-                    let Some(tile) = grid.tile(index) else {
-                        continue;
-                    };
-                    tile_references += 1;
-                    // Few distinct tiles live at one index, so a linear search beats
-                    // hashing.
-                    match groups
-                        .iter_mut()
-                        .find(|(g, _)| std::ptr::eq(*g, Arc::as_ptr(tile)))
-                    {
-                        Some((_, w)) => *w += weight,
-                        None => groups.push((&**tile, weight)),
-                    }
-                }
-                if !groups.is_empty() {
-                    jobs.push(TileJob { index, groups });
-                }
-            }
+    let spans: Vec<(TileIndex, TileIndex)> =
+        weighted.iter().filter_map(|(g, _)| g.tile_span()).collect();
+    let area = |(lo, hi): (TileIndex, TileIndex)| {
+        (i64::from(hi.x) - i64::from(lo.x) + 1) * (i64::from(hi.y) - i64::from(lo.y) + 1)
+    };
+    let union = spans.iter().copied().reduce(|(lo, hi), (a, b)| {
+        let min = TileIndex {
+            x: lo.x.min(a.x),
+            y: lo.y.min(a.y),
+        };
+        let max = TileIndex {
+            x: hi.x.max(b.x),
+            y: hi.y.max(b.y),
+        };
+        (min, max)
+    });
+    let own_slots: i64 = spans.iter().map(|&s| area(s)).sum();
+    let jobs = match union {
+        // A filter's particles map one region, so every grid is asked about about as
+        // many indices as it has slots: the walks the grids would make of their own
+        // slots, with the order for free (merging their lists by a sort was 8 % of
+        // the measures on intel). Grids far apart would be asked about the empty
+        // space between them: those are merged.
+        Some(union) if area(union) * weighted.len() as i64 <= 4 * own_slots => {
+            jobs_over_span(&weighted, union)
         }
-    }
+        _ => jobs_by_merging(&weighted),
+    };
     let distinct_tiles_visited = jobs.iter().map(|j| j.groups.len()).sum();
+    let tile_references = jobs.iter().map(|j| j.holders).sum();
     let stats = ExpectedMapStats {
         distinct_tiles_visited,
         tile_references,
@@ -412,6 +407,62 @@ fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, E
         weighed_cells: 0,
     };
     (jobs, stats)
+}
+
+/// Adds a particle's tile to its index's groups: few distinct tiles live at one
+/// index, so a linear search beats hashing.
+fn add_holder<'a>(job: &mut TileJob<'a>, tile: &'a Arc<Tile>, weight: f64) {
+    job.holders += 1;
+    match job
+        .groups
+        .iter_mut()
+        .find(|(g, _)| std::ptr::eq(*g, Arc::as_ptr(tile)))
+    {
+        Some((_, w)) => *w += weight,
+        None => job.groups.push((&**tile, weight)),
+    }
+}
+
+/// [`tile_jobs`] by asking every grid for its tile at each index of `span`.
+fn jobs_over_span<'a>(
+    weighted: &[(&'a OccupancyGrid, f64)],
+    (lo, hi): (TileIndex, TileIndex),
+) -> Vec<TileJob<'a>> {
+    let mut jobs = Vec::new();
+    for y in lo.y..=hi.y {
+        for x in lo.x..=hi.x {
+            let mut job = TileJob::new(TileIndex { x, y });
+            for &(grid, weight) in weighted {
+                if let Some(tile) = grid.tile(job.index) {
+                    add_holder(&mut job, tile, weight);
+                }
+            }
+            if job.holders > 0 {
+                jobs.push(job);
+            }
+        }
+    }
+    jobs
+}
+
+/// [`tile_jobs`] by merging the grids' lists of tiles.
+fn jobs_by_merging<'a>(weighted: &[(&'a OccupancyGrid, f64)]) -> Vec<TileJob<'a>> {
+    let mut references: Vec<(TileIndex, usize, &'a Arc<Tile>)> = Vec::new();
+    for (i, (grid, _)) in weighted.iter().enumerate() {
+        references.extend(grid.tiles().map(|(t, tile)| (t, i, tile)));
+    }
+    // Each grid lists its tiles row by row, so this stable sort merges one sorted
+    // run per particle; (index, particle) is unique, so the order is total.
+    references.sort_by_key(|&(t, i, _)| (t.y, t.x, i));
+    let mut jobs: Vec<TileJob<'a>> = Vec::new();
+    for &(index, particle, tile) in &references {
+        if jobs.last().is_none_or(|j| j.index != index) {
+            jobs.push(TileJob::new(index));
+        }
+        let job = jobs.last_mut().unwrap_or_else(|| unreachable!());
+        add_holder(job, tile, weighted[particle].1);
+    }
+    jobs
 }
 
 /// One stored tile of an expected map.
@@ -599,6 +650,71 @@ pub fn expected_map_dense(
 mod tests {
     use super::*;
     use crate::grid::cells::p_occupied_table;
+
+    /// A job as (index, [(tile address, weight bits)], holders), comparable.
+    type JobRow = (TileIndex, Vec<(usize, u64)>, usize);
+
+    fn job_list(jobs: &[TileJob<'_>]) -> Vec<JobRow> {
+        jobs.iter()
+            .map(|j| {
+                let groups = j
+                    .groups
+                    .iter()
+                    .map(|&(t, w)| (t as *const Tile as usize, w.to_bits()))
+                    .collect();
+                (j.index, groups, j.holders)
+            })
+            .collect()
+    }
+
+    proptest::proptest! {
+        /// Walking the grids' slot span and merging their tile lists give the same
+        /// jobs, groups, weights and order, on grids that share tiles, grids side by
+        /// side and grids far apart (which `tile_jobs` merges rather than walk the
+        /// space between).
+        #[test]
+        fn both_ways_to_the_jobs_agree(
+            cells in proptest::collection::vec(((-200..200i32, -200..200i32), 0..4usize), 1..40),
+            far in proptest::prelude::any::<bool>(),
+            zero in 0..5usize,
+        ) {
+            let mut base = OccupancyGrid::new(0.1);
+            base.set_log_odds(CellIndex { x: 0, y: 0 }, 20);
+            // The far grid holds only far tiles (its slots would span the gap).
+            let fourth = if far { OccupancyGrid::new(0.1) } else { base.clone() };
+            let mut grids = [base.clone(), base.clone(), base, fourth];
+            for &((x, y), g) in &cells {
+                let shift = if far && g == 3 { 1 << 20 } else { 0 };
+                grids[g].set_log_odds(CellIndex { x: x + shift, y: y - shift }, -30);
+            }
+            let refs: Vec<&OccupancyGrid> = grids.iter().collect();
+            let w: Vec<f64> = (0..4).map(|i| if i == zero { 0.0 } else { 0.1 + i as f64 }).collect();
+            let weighted: Vec<(&OccupancyGrid, f64)> = refs
+                .iter()
+                .zip(&w)
+                .filter(|&(_, &wi)| wi > 0.0)
+                .map(|(&g, &wi)| (g, wi))
+                .collect();
+            let merged = job_list(&jobs_by_merging(&weighted));
+            let (jobs, stats) = tile_jobs(&refs, &w);
+            proptest::prop_assert_eq!(&job_list(&jobs), &merged);
+            let holders: usize = merged.iter().map(|j| j.2).sum();
+            proptest::prop_assert_eq!(stats.tile_references, holders);
+            if !far {
+                let span = weighted
+                    .iter()
+                    .filter_map(|(g, _)| g.tile_span())
+                    .reduce(|(lo, hi), (a, b)| {
+                        (
+                            TileIndex { x: lo.x.min(a.x), y: lo.y.min(a.y) },
+                            TileIndex { x: hi.x.max(b.x), y: hi.y.max(b.y) },
+                        )
+                    })
+                    .unwrap();
+                proptest::prop_assert_eq!(job_list(&jobs_over_span(&weighted, span)), merged);
+            }
+        }
+    }
 
     #[test]
     fn weights_are_validated_and_normalised() {

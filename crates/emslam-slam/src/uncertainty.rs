@@ -537,8 +537,8 @@ fn level_entropies(
             p.y - origin.y,
             scale * normalize_angle(p.theta - origin.theta),
         ];
-        // The upper triangle only: the matrix is symmetric, and a third of this
-        // walk's cost was the other.
+        // The upper triangle only: the matrix is symmetric, and the mirror half was
+        // a third of the products of this accumulation, the walk's largest cost.
         for r in 0..3 {
             let wd = w * d[r];
             mean[r] += wd;

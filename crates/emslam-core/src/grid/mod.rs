@@ -217,8 +217,9 @@ impl OccupancyGrid {
     }
 
     /// The lowest and highest tile index (inclusive) the grid has room for without
-    /// growing, `None` before its first write: every allocated tile lies between
-    /// them. Constant time, unlike [`OccupancyGrid::tile_bounds`], and possibly wider.
+    /// growing, `None` while it has room for none (a new grid): every allocated tile
+    /// lies between them. Constant time, unlike [`OccupancyGrid::tile_bounds`], and
+    /// possibly wider (room is made by [`OccupancyGrid::reserve`] and by writes).
     pub fn tile_span(&self) -> Option<(TileIndex, TileIndex)> {
         self.tiles.slot_span()
     }

@@ -147,6 +147,46 @@ pub fn gaussian_entropy_3d(cov: &[[f64; 3]; 3], min_std_dev: f64) -> f64 {
     floored_entropy(&symmetric_eigenvalues_3d(cov), min_std_dev)
 }
 
+/// [`gaussian_entropy_3d`] of the covariance of `points` weighted points in 3-D, which
+/// has rank at most `points − 1`: for up to three points the eigenvalues that are not
+/// zero come in closed form — the trace for two points, the roots of
+/// `λ² − tr Σ · λ + m₂` (`m₂` the sum of the principal 2 × 2 minors) for three — and
+/// the zero ones are floored, without the trigonometric solver the general case falls
+/// back on whenever a variance is floored, as it always is below four points. From
+/// four points on it is [`gaussian_entropy_3d`].
+///
+/// # Example
+/// ```
+/// use emslam_core::gaussian::{gaussian_entropy_3d, gaussian_entropy_3d_of_points};
+/// // Two equally weighted points 2 cm apart along x: variance 1e-4 along x, none across.
+/// let cov = [[1e-4, 0.0, 0.0], [0.0; 3], [0.0; 3]];
+/// let closed = gaussian_entropy_3d_of_points(&cov, 1e-3, 2);
+/// assert!((closed - gaussian_entropy_3d(&cov, 1e-3)).abs() < 1e-12);
+/// ```
+pub fn gaussian_entropy_3d_of_points(cov: &[[f64; 3]; 3], min_std_dev: f64, points: usize) -> f64 {
+    let sym = |r: usize, k: usize| 0.5 * (cov[r][k] + cov[k][r]);
+    let (s01, s02, s12) = (sym(0, 1), sym(0, 2), sym(1, 2));
+    let (c00, c11, c22) = (cov[0][0], cov[1][1], cov[2][2]);
+    let trace = c00 + c11 + c22;
+    match points {
+        0 | 1 => floored_entropy(&[0.0; 3], min_std_dev),
+        2 => floored_entropy(&[trace, 0.0, 0.0], min_std_dev),
+        3 => {
+            let minors =
+                (c00 * c11 - s01 * s01) + (c00 * c22 - s02 * s02) + (c11 * c22 - s12 * s12);
+            let large = 0.5 * (trace + (trace * trace - 4.0 * minors).max(0.0).sqrt());
+            // The small root from the product of the roots: no cancellation.
+            let small = if large > 0.0 {
+                minors.max(0.0) / large
+            } else {
+                0.0
+            };
+            floored_entropy(&[large, small, 0.0], min_std_dev)
+        }
+        _ => gaussian_entropy_3d(cov, min_std_dev),
+    }
+}
+
 /// Determinant of a 2×2 matrix.
 pub fn det_2d(m: &[[f64; 2]; 2]) -> f64 {
     m[0][0] * m[1][1] - m[0][1] * m[1][0]
@@ -329,6 +369,37 @@ mod tests {
         assert!((chi2_2dof_quantile(0.997) - CHI2_2DOF_997).abs() < 1e-12);
         // k = 3 holds 98.9 % in 2-D, not 99.7 %.
         assert!((1.0 - (-4.5f64).exp() - 0.98889).abs() < 1e-5);
+    }
+
+    proptest! {
+        /// The closed forms for two and three points give the eigenvalue entropy of
+        /// their weighted covariance (relative 1e-9; the trigonometric solver is the
+        /// less accurate of the two on the repeated zero eigenvalue), across the floor.
+        #[test]
+        fn few_points_have_the_eigenvalue_entropy(
+            points in prop::collection::vec(prop::array::uniform3(-0.05f64..0.05), 2..4),
+            weights in prop::collection::vec(0.01f64..1.0, 3),
+            floor in prop::sample::select(vec![1e-4, 1e-3, 1e-2]),
+        ) {
+            let total: f64 = weights[..points.len()].iter().sum();
+            let mut mean = [0.0; 3];
+            let mut cov = [[0.0; 3]; 3];
+            for (p, w) in points.iter().zip(&weights) {
+                for r in 0..3 {
+                    mean[r] += w / total * p[r];
+                }
+            }
+            for (p, w) in points.iter().zip(&weights) {
+                for r in 0..3 {
+                    for k in 0..3 {
+                        cov[r][k] += w / total * (p[r] - mean[r]) * (p[k] - mean[k]);
+                    }
+                }
+            }
+            let closed = gaussian_entropy_3d_of_points(&cov, floor, points.len());
+            let general = gaussian_entropy_3d(&cov, floor);
+            prop_assert!((closed - general).abs() <= 1e-9 * general.abs(), "{closed} vs {general}");
+        }
     }
 
     #[test]

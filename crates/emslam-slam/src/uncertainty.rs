@@ -74,7 +74,9 @@ use emslam_core::expected::{
     ExpectedMap, ExpectedMapError, ExpectedMapSummary, WeightError, expected_map_summary,
     expected_map_with_summary, normalized_weights,
 };
-use emslam_core::gaussian::{area_997, fit_gaussian_2d, gaussian_entropy_2d, gaussian_entropy_3d};
+use emslam_core::gaussian::{
+    area_997, fit_gaussian_2d, gaussian_entropy_2d, gaussian_entropy_3d_of_points,
+};
 use emslam_core::grid::CellRect;
 use emslam_core::grid::tiles::{Tile, TileIndex};
 use emslam_core::information::{EntropyRegion, tile_entropy_bits};
@@ -555,7 +557,9 @@ fn level_entropies(
         }
     }
     let floor = config.path_min_std_m;
-    let pose = gaussian_entropy_3d(&cov, floor) - scale.ln();
+    // A level of two or three entries (29 % of intel's) has a singular covariance,
+    // whose eigenvalues come in closed form.
+    let pose = gaussian_entropy_3d_of_points(&cov, floor, poses.len()) - scale.ln();
     let position = gaussian_entropy_2d(&[[cov[0][0], cov[0][1]], [cov[1][0], cov[1][1]]], floor);
     (pose, position)
 }

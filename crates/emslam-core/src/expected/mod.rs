@@ -429,16 +429,24 @@ fn jobs_over_span<'a>(
     (lo, hi): (TileIndex, TileIndex),
 ) -> Vec<TileJob<'a>> {
     let mut jobs = Vec::new();
+    // One growing list for every index, copied out at its size where tiles were found
+    // (the growth of a list per index was a fifth of this walk's samples).
+    let mut job = TileJob::new(lo);
     for y in lo.y..=hi.y {
         for x in lo.x..=hi.x {
-            let mut job = TileJob::new(TileIndex { x, y });
+            job.index = TileIndex { x, y };
+            job.groups.clear();
+            job.holders = 0;
             for &(grid, weight) in weighted {
                 if let Some(tile) = grid.tile(job.index) {
                     add_holder(&mut job, tile, weight);
                 }
             }
             if job.holders > 0 {
-                jobs.push(job);
+                jobs.push(TileJob {
+                    groups: job.groups.clone(),
+                    ..job
+                });
             }
         }
     }

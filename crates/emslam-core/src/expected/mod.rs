@@ -363,12 +363,40 @@ pub struct ExpectedMapSummary {
 /// Indices in row-major order, and at each index the particles in order, so the
 /// jobs and their groups never depend on pointer addresses.
 fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, ExpectedMapStats) {
+    // A grid without room for a tile holds none.
     let weighted: Vec<(&'a OccupancyGrid, f64)> = grids
         .iter()
         .zip(w)
-        .filter(|&(_, &wi)| wi > 0.0)
+        .filter(|&(g, &wi)| wi > 0.0 && g.tile_span().is_some())
         .map(|(&g, &wi)| (g, wi))
         .collect();
+    let jobs = match span_to_walk(&weighted) {
+        Some(span) => jobs_over_span(&weighted, span),
+        None => jobs_by_merging(&weighted),
+    };
+    let distinct_tiles_visited = jobs.iter().map(|j| j.groups.len()).sum();
+    let tile_references = jobs.iter().map(|j| j.holders).sum();
+    let stats = ExpectedMapStats {
+        distinct_tiles_visited,
+        tile_references,
+        cells_visited: (distinct_tiles_visited * TILE_CELLS) as u64,
+        summarized_tiles: 0,
+        weighed_cells: 0,
+    };
+    (jobs, stats)
+}
+
+/// How many times the grids' own slots the walk of [`span_to_walk`] may cover.
+const WALK_SLACK: i64 = 4;
+
+/// The union of the grids' slot spans, if asking every grid about every index in it
+/// costs at most [`WALK_SLACK`] times the walks the grids would make of their own
+/// slots; `None` if the grids lie so far apart that most of it would be the empty
+/// space between them (or if no grid has room for a tile), where their lists of
+/// tiles are merged instead. A filter's particles map one region, so for them it is
+/// the walk, which gives the jobs' order for free (merging by a sort was 8 % of the
+/// measures on intel).
+fn span_to_walk(weighted: &[(&OccupancyGrid, f64)]) -> Option<(TileIndex, TileIndex)> {
     let spans: Vec<(TileIndex, TileIndex)> =
         weighted.iter().filter_map(|(g, _)| g.tile_span()).collect();
     let area = |(lo, hi): (TileIndex, TileIndex)| {
@@ -384,29 +412,11 @@ fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, E
             y: hi.y.max(b.y),
         };
         (min, max)
-    });
+    })?;
+    // Each span is backed by a slot array, so their sum fits; the union of spans at
+    // opposite ends of the lattice times thousands of grids may not.
     let own_slots: i64 = spans.iter().map(|&s| area(s)).sum();
-    let jobs = match union {
-        // A filter's particles map one region, so every grid is asked about about as
-        // many indices as it has slots: the walks the grids would make of their own
-        // slots, with the order for free (merging their lists by a sort was 8 % of
-        // the measures on intel). Grids far apart would be asked about the empty
-        // space between them: those are merged.
-        Some(union) if area(union) * weighted.len() as i64 <= 4 * own_slots => {
-            jobs_over_span(&weighted, union)
-        }
-        _ => jobs_by_merging(&weighted),
-    };
-    let distinct_tiles_visited = jobs.iter().map(|j| j.groups.len()).sum();
-    let tile_references = jobs.iter().map(|j| j.holders).sum();
-    let stats = ExpectedMapStats {
-        distinct_tiles_visited,
-        tile_references,
-        cells_visited: (distinct_tiles_visited * TILE_CELLS) as u64,
-        summarized_tiles: 0,
-        weighed_cells: 0,
-    };
-    (jobs, stats)
+    (area(union).saturating_mul(weighted.len() as i64) <= WALK_SLACK * own_slots).then_some(union)
 }
 
 /// Adds a particle's tile to its index's groups: few distinct tiles live at one
@@ -700,7 +710,7 @@ mod tests {
             let weighted: Vec<(&OccupancyGrid, f64)> = refs
                 .iter()
                 .zip(&w)
-                .filter(|&(_, &wi)| wi > 0.0)
+                .filter(|&(g, &wi)| wi > 0.0 && g.tile_span().is_some())
                 .map(|(&g, &wi)| (g, wi))
                 .collect();
             let merged = job_list(&jobs_by_merging(&weighted));
@@ -708,20 +718,41 @@ mod tests {
             proptest::prop_assert_eq!(&job_list(&jobs), &merged);
             let holders: usize = merged.iter().map(|j| j.2).sum();
             proptest::prop_assert_eq!(stats.tile_references, holders);
-            if !far {
-                let span = weighted
-                    .iter()
-                    .filter_map(|(g, _)| g.tile_span())
-                    .reduce(|(lo, hi), (a, b)| {
-                        (
-                            TileIndex { x: lo.x.min(a.x), y: lo.y.min(a.y) },
-                            TileIndex { x: hi.x.max(b.x), y: hi.y.max(b.y) },
-                        )
-                    })
-                    .unwrap();
-                proptest::prop_assert_eq!(job_list(&jobs_over_span(&weighted, span)), merged);
+            // The far grid, when it carries weight and holds a tile, is merged; grids
+            // with one span (as a filter's are, near enough) are walked; where it
+            // walks, the walk gives the merge's jobs.
+            let far_and_weighted = far && zero != 3 && grids[3].tile_span().is_some();
+            let one_span = weighted.windows(2).all(|p| p[0].0.tile_span() == p[1].0.tile_span());
+            match span_to_walk(&weighted) {
+                Some(span) => {
+                    proptest::prop_assert!(!far_and_weighted);
+                    proptest::prop_assert_eq!(job_list(&jobs_over_span(&weighted, span)), merged);
+                }
+                None => proptest::prop_assert!(far_and_weighted || !one_span),
             }
         }
+    }
+
+    #[test]
+    fn a_filters_grids_are_walked_and_the_walk_is_the_merge() {
+        let mut g = OccupancyGrid::new(0.1);
+        for k in 0..5 {
+            g.set_log_odds(
+                CellIndex {
+                    x: 70 * k,
+                    y: -50 * k,
+                },
+                40,
+            );
+        }
+        let mut h = g.clone();
+        h.set_log_odds(CellIndex { x: 3, y: 3 }, -40);
+        let weighted = [(&g, 0.5), (&h, 0.25), (&g, 0.25)];
+        let span = span_to_walk(&weighted).expect("one region is walked");
+        let walked = job_list(&jobs_over_span(&weighted, span));
+        assert_eq!(walked, job_list(&jobs_by_merging(&weighted)));
+        assert_eq!(walked.len(), 5);
+        assert_eq!(walked.iter().map(|j| j.2).sum::<usize>(), 15);
     }
 
     #[test]

@@ -147,13 +147,18 @@ pub fn gaussian_entropy_3d(cov: &[[f64; 3]; 3], min_std_dev: f64) -> f64 {
     floored_entropy(&symmetric_eigenvalues_3d(cov), min_std_dev)
 }
 
-/// [`gaussian_entropy_3d`] of the covariance of `points` weighted points in 3-D, which
-/// has rank at most `points − 1`: for up to three points the eigenvalues that are not
-/// zero come in closed form — the trace for two points, the roots of
+/// [`gaussian_entropy_3d`] of the covariance of at most `points` weighted points in
+/// 3-D, which has rank at most `points − 1`: for up to three points the eigenvalues
+/// that are not zero come in closed form — the trace for two points, the roots of
 /// `λ² − tr Σ · λ + m₂` (`m₂` the sum of the principal 2 × 2 minors) for three — and
 /// the zero ones are floored, without the trigonometric solver the general case falls
-/// back on whenever a variance is floored, as it always is below four points. From
-/// four points on it is [`gaussian_entropy_3d`].
+/// back on whenever a variance is floored (with a positive floor, always below four
+/// points). From four points on it is [`gaussian_entropy_3d`].
+///
+/// `points` must bound the number of points the covariance was taken over (a larger
+/// value is always safe; a smaller one drops eigenvalues). With no floor
+/// (`min_std_dev = 0`) two or three points give −∞, the exact entropy of a singular
+/// covariance, where the general solver gives whatever its rounding leaves.
 ///
 /// # Example
 /// ```
@@ -164,22 +169,24 @@ pub fn gaussian_entropy_3d(cov: &[[f64; 3]; 3], min_std_dev: f64) -> f64 {
 /// assert!((closed - gaussian_entropy_3d(&cov, 1e-3)).abs() < 1e-12);
 /// ```
 pub fn gaussian_entropy_3d_of_points(cov: &[[f64; 3]; 3], min_std_dev: f64, points: usize) -> f64 {
-    let sym = |r: usize, k: usize| 0.5 * (cov[r][k] + cov[k][r]);
-    let (s01, s02, s12) = (sym(0, 1), sym(0, 2), sym(1, 2));
-    let (c00, c11, c22) = (cov[0][0], cov[1][1], cov[2][2]);
-    let trace = c00 + c11 + c22;
+    let trace = cov[0][0] + cov[1][1] + cov[2][2];
     match points {
         0 | 1 => floored_entropy(&[0.0; 3], min_std_dev),
         2 => floored_entropy(&[trace, 0.0, 0.0], min_std_dev),
         3 => {
+            let sym = |r: usize, k: usize| 0.5 * (cov[r][k] + cov[k][r]);
+            let (s01, s02, s12) = (sym(0, 1), sym(0, 2), sym(1, 2));
+            let (c00, c11, c22) = (cov[0][0], cov[1][1], cov[2][2]);
             let minors =
                 (c00 * c11 - s01 * s01) + (c00 * c22 - s02 * s02) + (c11 * c22 - s12 * s12);
-            let large = 0.5 * (trace + (trace * trace - 4.0 * minors).max(0.0).sqrt());
-            // The small root from the product of the roots: no cancellation.
-            let small = if large > 0.0 {
-                minors.max(0.0) / large
+            let (large, small) = if trace > 0.0 {
+                // Scaled by the trace so that no square overflows; the small root
+                // from the product of the roots, without cancellation.
+                let ratio = minors.max(0.0) / trace / trace;
+                let large = 0.5 * trace * (1.0 + (1.0 - 4.0 * ratio).max(0.0).sqrt());
+                (large, minors.max(0.0) / large)
             } else {
-                0.0
+                (0.0, 0.0)
             };
             floored_entropy(&[large, small, 0.0], min_std_dev)
         }
@@ -374,28 +381,43 @@ mod tests {
     proptest! {
         /// The closed forms for two and three points give the eigenvalue entropy of
         /// their weighted covariance (relative 1e-9; the trigonometric solver is the
-        /// less accurate of the two on the repeated zero eigenvalue), across the floor.
+        /// less accurate of the two on the repeated zero eigenvalue), across the floor,
+        /// on the covariances the path levels make: moments in one pass about the first
+        /// point, points that coincide or lie on a line, weights that vanish.
         #[test]
         fn few_points_have_the_eigenvalue_entropy(
-            points in prop::collection::vec(prop::array::uniform3(-0.05f64..0.05), 2..4),
-            weights in prop::collection::vec(0.01f64..1.0, 3),
+            first in prop::array::uniform3(-0.05f64..0.05),
+            step in prop::array::uniform3(-0.05f64..0.05),
+            third in prop::array::uniform3(-0.05f64..0.05),
+            shape in 0..4usize,
+            three in any::<bool>(),
+            weights in prop::collection::vec(prop_oneof![Just(0.0), 0.01f64..1.0], 3),
             floor in prop::sample::select(vec![1e-4, 1e-3, 1e-2]),
         ) {
+            let second = [first[0] + step[0], first[1] + step[1], first[2] + step[2]];
+            let third = match shape {
+                0 => third,
+                1 => first,                                              // coincides
+                2 => [0, 1, 2].map(|r| first[r] + 2.5 * step[r]),        // on the line
+                _ => second,                                             // coincides
+            };
+            let points: Vec<[f64; 3]> =
+                if three { vec![first, second, third] } else { vec![first, second] };
             let total: f64 = weights[..points.len()].iter().sum();
+            prop_assume!(total > 0.0);
             let mut mean = [0.0; 3];
-            let mut cov = [[0.0; 3]; 3];
+            let mut moments = [[0.0; 3]; 3];
             for (p, w) in points.iter().zip(&weights) {
+                let d = [0, 1, 2].map(|r| p[r] - first[r]);
                 for r in 0..3 {
-                    mean[r] += w / total * p[r];
-                }
-            }
-            for (p, w) in points.iter().zip(&weights) {
-                for r in 0..3 {
+                    mean[r] += w / total * d[r];
                     for k in 0..3 {
-                        cov[r][k] += w / total * (p[r] - mean[r]) * (p[k] - mean[k]);
+                        moments[r][k] += w / total * d[r] * d[k];
                     }
                 }
             }
+            let cov: [[f64; 3]; 3] =
+                std::array::from_fn(|r| std::array::from_fn(|k| moments[r][k] - mean[r] * mean[k]));
             let closed = gaussian_entropy_3d_of_points(&cov, floor, points.len());
             let general = gaussian_entropy_3d(&cov, floor);
             prop_assert!((closed - general).abs() <= 1e-9 * general.abs(), "{closed} vs {general}");

@@ -54,12 +54,17 @@ pub fn symmetric_eigenvalues_2d(m: &[[f64; 2]; 2]) -> [f64; 2] {
     [mean + r, mean - r]
 }
 
+/// The off-diagonal entries `(01, 02, 12)` of a 3×3 matrix made symmetric (each pair
+/// averaged), as every 3-D routine here reads them.
+fn symmetric_off_diagonal(m: &[[f64; 3]; 3]) -> (f64, f64, f64) {
+    let sym = |r: usize, k: usize| 0.5 * (m[r][k] + m[k][r]);
+    (sym(0, 1), sym(0, 2), sym(1, 2))
+}
+
 /// Eigenvalues of a symmetric 3×3 matrix (off-diagonal pairs averaged), largest
 /// first, by the closed-form trigonometric method (Smith 1961).
 pub fn symmetric_eigenvalues_3d(m: &[[f64; 3]; 3]) -> [f64; 3] {
-    let a01 = 0.5 * (m[0][1] + m[1][0]);
-    let a02 = 0.5 * (m[0][2] + m[2][0]);
-    let a12 = 0.5 * (m[1][2] + m[2][1]);
+    let (a01, a02, a12) = symmetric_off_diagonal(m);
     let off = a01 * a01 + a02 * a02 + a12 * a12;
     let (a00, a11, a22) = (m[0][0], m[1][1], m[2][2]);
     if off == 0.0 {
@@ -131,8 +136,7 @@ pub fn gaussian_entropy_2d(cov: &[[f64; 2]; 2], min_std_dev: f64) -> f64 {
 /// covariances; otherwise from the floored eigenvalues.
 pub fn gaussian_entropy_3d(cov: &[[f64; 3]; 3], min_std_dev: f64) -> f64 {
     let f = min_std_dev * min_std_dev;
-    let sym = |r: usize, k: usize| 0.5 * (cov[r][k] + cov[k][r]);
-    let (s01, s02, s12) = (sym(0, 1), sym(0, 2), sym(1, 2));
+    let (s01, s02, s12) = symmetric_off_diagonal(cov);
     let det3 = |d: [f64; 3]| {
         d[0] * (d[1] * d[2] - s12 * s12) - s01 * (s01 * d[2] - s12 * s02)
             + s02 * (s01 * s12 - d[1] * s02)
@@ -174,8 +178,7 @@ pub fn gaussian_entropy_3d_of_points(cov: &[[f64; 3]; 3], min_std_dev: f64, poin
         0 | 1 => floored_entropy(&[0.0; 3], min_std_dev),
         2 => floored_entropy(&[trace, 0.0, 0.0], min_std_dev),
         3 => {
-            let sym = |r: usize, k: usize| 0.5 * (cov[r][k] + cov[k][r]);
-            let (s01, s02, s12) = (sym(0, 1), sym(0, 2), sym(1, 2));
+            let (s01, s02, s12) = symmetric_off_diagonal(cov);
             let (c00, c11, c22) = (cov[0][0], cov[1][1], cov[2][2]);
             let minors =
                 (c00 * c11 - s01 * s01) + (c00 * c22 - s02 * s02) + (c11 * c22 - s12 * s12);

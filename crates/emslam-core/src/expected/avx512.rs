@@ -200,7 +200,6 @@ unsafe fn finish_row(
             while exact != 0 {
                 let column = PERM[16 * q + exact.trailing_zeros() as usize] as usize;
                 found.exact[reference_row[column] as u8 as usize] += 1;
-                found.exact_cells += 1;
                 exact &= exact - 1;
             }
         }

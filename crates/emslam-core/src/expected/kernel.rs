@@ -90,9 +90,8 @@ pub(super) struct Found {
     pub pending: Box<[f32; TILE_CELLS]>,
     pub pending_len: usize,
     /// Cells (not pure) whose expected value is exactly their reference value's table
-    /// probability, by that value, and how many there are.
+    /// probability, by that value.
     pub exact: Box<[u32; 256]>,
-    pub exact_cells: u32,
     /// Cells (not pure) within [`OBSERVED_TOLERANCE`] of ½.
     pub unobserved: u64,
     /// Cells that are not pure.
@@ -112,7 +111,6 @@ impl Scratch {
                 pending: Box::new([0.0; TILE_CELLS]),
                 pending_len: 0,
                 exact: Box::new([0; 256]),
-                exact_cells: 0,
                 unobserved: 0,
                 weighed: 0,
             },
@@ -150,7 +148,6 @@ impl Found {
         self.uniform.fill(0);
         self.pending_len = 0;
         self.exact.fill(0);
-        self.exact_cells = 0;
         self.unobserved = 0;
         self.weighed = 0;
     }
@@ -367,7 +364,6 @@ fn weigh_portable(
             if (p - 0.5).abs() > OBSERVED_TOLERANCE {
                 if p == reference_p {
                     found.exact[v as u8 as usize] += 1;
-                    found.exact_cells += 1;
                 } else {
                     found.pending[found.pending_len] = p;
                     found.pending_len += 1;
@@ -413,7 +409,7 @@ fn measure(groups: &[(&Tile, f64)], total: f64, scratch: &mut Scratch) -> TileOu
         }
     }
     for (value, &n) in found.exact.iter().enumerate() {
-        if found.exact_cells > 0 && n > 0 {
+        if n > 0 {
             let h = entropy[value];
             em.entropy_bits += n as f64 * h;
             em.information_bits += n as f64 * (1.0 - h);

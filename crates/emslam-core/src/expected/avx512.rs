@@ -137,6 +137,38 @@ const QUARTER_COLUMNS: [u64; 4] = [
     0xF000_F000_F000_F000,
 ];
 
+/// The expected values of the 16 cells of [`PERM`] positions `16q..16q + 16`, as the
+/// module docs of [`super::kernel`] define them: `(fma(W_on_r, p(r), sums) + ½(1 − S))`
+/// rounded to `f32`.
+///
+/// # Safety
+/// The processor must have the features [`weigh_vbmi`] enables (its only caller).
+#[inline(always)]
+unsafe fn expected_quarter(
+    sums: &[__m512d; 8],
+    q: usize,
+    on_reference: __m512d,
+    reference_p: __m512,
+    half_missing: __m512d,
+) -> __m512 {
+    // SAFETY: the caller guarantees the features (see # Safety).
+    unsafe {
+        let (low, high) = widen(reference_p);
+        let p_low = _mm512_add_pd(
+            _mm512_fmadd_pd(on_reference, low, sums[2 * q]),
+            half_missing,
+        );
+        let p_high = _mm512_add_pd(
+            _mm512_fmadd_pd(on_reference, high, sums[2 * q + 1]),
+            half_missing,
+        );
+        _mm512_castpd_ps(_mm512_insertf64x4::<1>(
+            _mm512_castps_pd(_mm512_castps256_ps512(_mm512_cvtpd_ps(p_low))),
+            _mm256_castps_pd(_mm512_cvtpd_ps(p_high)),
+        ))
+    }
+}
+
 /// The figures of one row from its sums (`Σ W_g p` over the tiles whose row differs,
 /// 64 cells in [`PERM`] order as eight vectors), into `found`.
 ///
@@ -145,7 +177,7 @@ const QUARTER_COLUMNS: [u64; 4] = [
 #[inline(always)]
 unsafe fn finish_row(
     reference_row: &[LogOdds; ROW],
-    sums: &[__m512d; 8],
+    sums: [__m512d; 8],
     on_reference: f64,
     pure_mask: u64,
     half_missing: __m512d,
@@ -174,14 +206,15 @@ unsafe fn finish_row(
         let tolerance = _mm512_set1_ps(OBSERVED_TOLERANCE);
         let reference_p = lookup(values, planes);
         let w = _mm512_set1_pd(on_reference);
-        for (q, &r) in reference_p.iter().enumerate() {
-            let (low, high) = widen(r);
-            let p_low = _mm512_add_pd(_mm512_fmadd_pd(w, low, sums[2 * q]), half_missing);
-            let p_high = _mm512_add_pd(_mm512_fmadd_pd(w, high, sums[2 * q + 1]), half_missing);
-            let p = _mm512_castpd_ps(_mm512_insertf64x4::<1>(
-                _mm512_castps_pd(_mm512_castps256_ps512(_mm512_cvtpd_ps(p_low))),
-                _mm256_castps_pd(_mm512_cvtpd_ps(p_high)),
-            ));
+        // Spelled out, not `array::from_fn`: its closure does not inherit the target
+        // features, so the intrinsics inside were calls.
+        let expected = [
+            expected_quarter(&sums, 0, w, reference_p[0], half_missing),
+            expected_quarter(&sums, 1, w, reference_p[1], half_missing),
+            expected_quarter(&sums, 2, w, reference_p[2], half_missing),
+            expected_quarter(&sums, 3, w, reference_p[3], half_missing),
+        ];
+        for (q, (&r, &p)) in reference_p.iter().zip(&expected).enumerate() {
             let lanes = _pext_u64(weighed, QUARTER_COLUMNS[q]) as u16;
             let distance = _mm512_abs_ps(_mm512_sub_ps(p, half));
             let observed = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(distance, tolerance) & lanes;
@@ -255,6 +288,12 @@ unsafe fn weigh_vbmi(
         unsafe { _mm512_loadu_si512(row.as_ptr().cast()) }
     };
     for (row, reference_row) in reference_rows.iter().enumerate() {
+        if let Some(ahead) = reference_rows.get(row + AHEAD) {
+            _mm_prefetch::<_MM_HINT_T0>(ahead.as_ptr());
+        }
+        if let Some(ahead) = reference_rows.get(row + AHEAD_L2) {
+            _mm_prefetch::<_MM_HINT_T1>(ahead.as_ptr());
+        }
         let r = load(reference_row);
         let mut sums = [_mm512_setzero_pd(); 8];
         let mut on_reference = weights.reference;
@@ -284,7 +323,7 @@ unsafe fn weigh_vbmi(
         unsafe {
             finish_row(
                 reference_row,
-                &sums,
+                sums,
                 on_reference,
                 pure,
                 half_missing,

@@ -23,8 +23,11 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use super::tiles::Tile;
 
-/// Bytes one allocated tile costs, with the `Arc`'s two counters.
-pub const TILE_BYTES: usize = std::mem::size_of::<Tile>() + 2 * std::mem::size_of::<usize>();
+/// Bytes one allocated tile costs, with the `Arc`'s two counters before it (padded to
+/// the tile's alignment, as the `Arc` lays them out).
+pub const TILE_BYTES: usize = (2 * std::mem::size_of::<usize>())
+    .next_multiple_of(std::mem::align_of::<Tile>())
+    + std::mem::size_of::<Tile>();
 
 /// Bytes one slot of a grid's tile array costs (an `Option<Arc<Tile>>`).
 pub const SLOT_BYTES: usize = std::mem::size_of::<Option<Arc<Tile>>>();
@@ -198,6 +201,17 @@ impl Drop for Charge {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tile_costs_its_arc_allocation_and_each_row_is_a_cache_line() {
+        // An `Arc` allocates its two counters and the value as one `repr(C)` block.
+        let (block, _) = std::alloc::Layout::new::<[usize; 2]>()
+            .extend(std::alloc::Layout::new::<Tile>())
+            .unwrap();
+        assert_eq!(TILE_BYTES, block.pad_to_align().size());
+        let tile = Arc::new(Tile::from_cells([0; crate::grid::tiles::TILE_CELLS]));
+        assert_eq!(tile.cells().as_ptr() as usize % 64, 0);
+    }
 
     #[test]
     fn charges_are_refused_past_the_limit_and_given_back() {

@@ -24,7 +24,7 @@ use std::sync::LazyLock;
 use super::kernel::{Found, PERM, ROW, Weights};
 use crate::grid::cells::LogOdds;
 use crate::grid::cells::p_occupied_table;
-use crate::grid::tiles::{TILE_CELLS, Tile};
+use crate::grid::tiles::Tile;
 use crate::information::OBSERVED_TOLERANCE;
 
 /// Whether this processor runs [`weigh_vbmi`].
@@ -54,7 +54,7 @@ static PLANES: LazyLock<[[u8; 256]; 4]> = LazyLock::new(|| {
 /// Weighs an index's tiles into `found` as [`super::kernel`]'s portable build does, if
 /// the processor has the instructions; `false` (nothing done) otherwise.
 pub(super) fn weigh(
-    reference: &[LogOdds; TILE_CELLS],
+    reference: &Tile,
     others: &[(&Tile, f64)],
     weights: Weights,
     found: &mut Found,
@@ -263,6 +263,20 @@ const AHEAD: usize = 2;
 /// no change on intel).
 const AHEAD_L2: usize = 8;
 
+/// Asks for `tile`'s row [`AHEAD`] of `row` into the first-level cache, or past the
+/// last row for the tile's information sum, which [`super::kernel`] reads once the
+/// index is weighed (its load was two thirds of that step's samples on fr-clinic).
+#[inline(always)]
+fn prefetch_row_ahead(tile: &Tile, rows: &[[LogOdds; ROW]], row: usize) {
+    let ahead = match rows.get(row + AHEAD) {
+        Some(ahead) => ahead.as_ptr(),
+        None if row + AHEAD == rows.len() => tile.information_addr().cast(),
+        None => return,
+    };
+    // SAFETY: SSE is part of x86-64; a prefetch reads nothing.
+    unsafe { _mm_prefetch::<_MM_HINT_T0>(ahead) };
+}
+
 /// Row by row, each row's sums held in registers while every distinct tile's row is
 /// added to them (0.95 of the CPU of sums kept in memory for blocks of rows, tile by
 /// tile, on intel and on fr-clinic, first 800 updates).
@@ -272,7 +286,7 @@ const AHEAD_L2: usize = 8;
 #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl,avx512vbmi,avx512vbmi2")]
 #[target_feature(enable = "bmi2,popcnt,fma,avx2")]
 unsafe fn weigh_vbmi(
-    reference: &[LogOdds; TILE_CELLS],
+    reference: &Tile,
     others: &[(&Tile, f64)],
     weights: Weights,
     found: &mut Found,
@@ -281,16 +295,14 @@ unsafe fn weigh_vbmi(
         // SAFETY: each plane is 256 bytes, read as four 64-byte vectors.
         std::array::from_fn(|k| unsafe { _mm512_loadu_si512(PLANES[j][64 * k..].as_ptr().cast()) })
     });
-    let (reference_rows, _) = reference.as_chunks::<ROW>();
+    let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
     let half_missing = _mm512_set1_pd(weights.half_missing());
     let load = |row: &[LogOdds; ROW]| -> __m512i {
         // SAFETY: a row is 64 bytes.
         unsafe { _mm512_loadu_si512(row.as_ptr().cast()) }
     };
     for (row, reference_row) in reference_rows.iter().enumerate() {
-        if let Some(ahead) = reference_rows.get(row + AHEAD) {
-            _mm_prefetch::<_MM_HINT_T0>(ahead.as_ptr());
-        }
+        prefetch_row_ahead(reference, reference_rows, row);
         if let Some(ahead) = reference_rows.get(row + AHEAD_L2) {
             _mm_prefetch::<_MM_HINT_T1>(ahead.as_ptr());
         }
@@ -303,9 +315,7 @@ unsafe fn weigh_vbmi(
             // Every tile is read row by row alongside the others: too many short
             // streams for the hardware to prefetch (without this: 1.39 times the
             // measures' CPU on intel and on fr-clinic, first 800 updates).
-            if let Some(ahead) = tile_rows.get(row + AHEAD) {
-                _mm_prefetch::<_MM_HINT_T0>(ahead.as_ptr());
-            }
+            prefetch_row_ahead(tile, tile_rows, row);
             if let Some(ahead) = tile_rows.get(row + AHEAD_L2) {
                 _mm_prefetch::<_MM_HINT_T1>(ahead.as_ptr());
             }

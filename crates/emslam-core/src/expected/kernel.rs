@@ -256,7 +256,7 @@ pub(super) fn expected_tile(
     found.clear();
     // The vector build measures; a stored map is filled by the portable one.
     #[cfg(target_arch = "x86_64")]
-    if out.is_none() && super::avx512::weigh(reference.cells(), others, weights, found) {
+    if out.is_none() && super::avx512::weigh(reference, others, weights, found) {
         return measure(groups, total, scratch);
     }
     weigh_dispatched(reference.cells(), others, weights, found, out);
@@ -424,9 +424,8 @@ fn measure(groups: &[(&Tile, f64)], total: f64, scratch: &mut Scratch) -> TileOu
     em.cells = TILE_CELLS as u64;
     TileOutcome {
         em,
-        // Each tile's information sum sits just after its cells (`Tile` is laid out in
-        // declaration order), which the hardware brought in as the cells streamed
-        // past.
+        // Each tile's information sum sits in the line just after its cells, which the
+        // vector weighing asked for as it passed the last rows.
         particle_information_bits: weighted_information_bits(groups, &mut scratch.by_information),
         summarized: false,
         weighed_cells: found.weighed,

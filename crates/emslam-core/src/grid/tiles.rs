@@ -210,6 +210,12 @@ impl Tile {
         fixed as f64 * INFORMATION_UNIT_BITS
     }
 
+    /// Where [`Tile::information_bits`] reads, to ask for it ahead of time.
+    #[inline]
+    pub(crate) fn information_addr(&self) -> *const u8 {
+        std::ptr::from_ref(&self.information).cast()
+    }
+
     /// The tile's information figures, computed on the first call after a write
     /// (one pass over the cells) and remembered until the next write. Safe to call
     /// from several threads at once: one computes, the others wait for it.

@@ -263,9 +263,10 @@ const AHEAD: usize = 2;
 /// no change on intel).
 const AHEAD_L2: usize = 8;
 
-/// Asks for `tile`'s row [`AHEAD`] of `row` into the first-level cache, or past the
-/// last row for the tile's information sum, which [`super::kernel`] reads once the
-/// index is weighed (its load was two thirds of that step's samples on fr-clinic).
+/// Asks for the row [`AHEAD`] rows after `row` of `tile` into the first-level cache,
+/// or, just past the last row, for the line of the tile's information sum, which
+/// [`super::kernel`] reads once the index is weighed (that load was two thirds of
+/// that step's samples on fr-clinic).
 #[inline(always)]
 fn prefetch_row_ahead(tile: &Tile, rows: &[[LogOdds; ROW]], row: usize) {
     let ahead = match rows.get(row + AHEAD) {

@@ -18,6 +18,8 @@ pub mod information;
 pub mod limit;
 pub mod motion;
 pub mod pose;
+#[allow(unsafe_code)]
+pub mod prefetch;
 pub mod scan;
 
 pub use expected::{ExpectedMap, expected_map};

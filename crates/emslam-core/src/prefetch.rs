@@ -1,0 +1,32 @@
+//! A hint that asks the processor for data ahead of its use, for walks whose order the
+//! hardware prefetchers do not follow.
+//!
+//! The path entropy's plan (`emslam_slam::uncertainty`) stores its levels oldest first
+//! and is run newest first: each level is read forwards, the levels backwards, and on
+//! intel the loads of each level's poses were 40 % of that walk's samples. Asking for
+//! the level after next while one is fitted takes them out of the way.
+//!
+//! On x86-64 the hint is SSE's `prefetcht0`, which reads nothing and cannot fault, so
+//! [`prefetch`] is safe for any reference; elsewhere it does nothing.
+
+/// Asks for the cache line holding the start of `value` to be brought into the
+/// first-level cache. Changes nothing but timing.
+///
+/// # Example
+/// ```
+/// let poses = vec![[0.0f64; 3]; 100];
+/// for p in poses.iter().step_by(8) {
+///     emslam_core::prefetch::prefetch(p);
+/// }
+/// ```
+#[inline(always)]
+pub fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE is part of x86-64; a prefetch reads nothing and cannot fault.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(value).cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}

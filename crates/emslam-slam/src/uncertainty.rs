@@ -794,20 +794,20 @@ impl PathPlan {
                 .get(level + 1)
                 .copied()
                 .unwrap_or(self.poses.len());
-            // Nodes that have reached the root take their weight with them; the
-            // survivors' weights are renormalised.
             // The levels are stored oldest first and run newest first, an order the
             // hardware does not follow: the level after next is asked for here (without:
             // 1.5 times this walk's time on intel, its poses' loads 40 % of its samples).
             if let Some(older) = level.checked_sub(2) {
                 let (from, to) = (self.starts[older], self.starts[older + 1]);
-                // Poses are 24 bytes, destinations 8: a line holds at least 2 and 8.
+                // Steps of 2 poses (48 bytes) and 8 destinations (64) skip no 64-byte line.
                 self.poses[from..to].iter().step_by(2).for_each(prefetch);
                 self.destinations[from..to]
                     .iter()
                     .step_by(8)
                     .for_each(prefetch);
             }
+            // Nodes that have reached the root take their weight with them; the
+            // survivors' weights are renormalised.
             let total: f64 = level_weights.iter().sum();
             let (pose, position) =
                 level_entropies(&self.poses[start..end], &level_weights, total, config);

@@ -14,9 +14,9 @@
 //!
 //! The permutes need VBMI, for which `pulp` (which the rest of the crate uses to reach
 //! vector instructions safely) offers no safe wrapper, so this module holds the
-//! crate's only `unsafe` code: intrinsics called once the processor has been seen to
-//! have them, and loads and stores through pointers taken from arrays of the size they
-//! read or write.
+//! crate's `unsafe` code (beside [`crate::prefetch`]'s one hint): intrinsics called once
+//! the processor has been seen to have them, and loads and stores through pointers
+//! taken from arrays of the size they read or write.
 
 use std::arch::x86_64::*;
 use std::sync::LazyLock;

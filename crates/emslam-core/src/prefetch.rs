@@ -1,13 +1,15 @@
-//! A hint that asks the processor for data ahead of its use, for walks whose order the
+//! Hints that ask the processor for data ahead of its use, for walks whose order the
 //! hardware prefetchers do not follow.
 //!
-//! The path entropy's plan (`emslam_slam::uncertainty`) stores its levels oldest first
-//! and is run newest first: each level is read forwards, the levels backwards, and on
-//! intel the loads of each level's poses were 40 % of that walk's samples. Asking for
-//! the level after next while one is fitted takes them out of the way.
+//! The expected-map pass ([`crate::expected`]) reads every distinct tile of an index
+//! row by row alongside the others, too many short streams for the hardware; the path
+//! entropy's plan (`emslam_slam::uncertainty`) stores its levels oldest first and is
+//! run newest first: each level is read forwards, the levels backwards, and on intel
+//! the loads of each level's poses were 40 % of that walk's samples. Both ask for what
+//! they read next through these.
 //!
-//! On x86-64 the hint is SSE's `prefetcht0`, which reads nothing and cannot fault, so
-//! [`prefetch`] is safe for any reference; elsewhere it does nothing.
+//! On x86-64 the hints are SSE's `prefetcht0` and `prefetcht1`, which read nothing and
+//! cannot fault, so they are safe for any reference; elsewhere they do nothing.
 
 /// Asks for the cache line holding the start of `value` to be brought into the
 /// first-level cache. Changes nothing but timing.
@@ -26,6 +28,20 @@ pub fn prefetch<T>(value: &T) {
     unsafe {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(value).cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}
+
+/// [`prefetch`] into the second-level cache only, for data wanted later than the
+/// next few hundred cycles.
+#[inline(always)]
+pub fn prefetch_l2<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE is part of x86-64; a prefetch reads nothing and cannot fault.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T1, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T1>(std::ptr::from_ref(value).cast());
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = value;

@@ -14,9 +14,10 @@
 //!
 //! The permutes need VBMI, for which `pulp` (which the rest of the crate uses to reach
 //! vector instructions safely) offers no safe wrapper, so this module holds the
-//! crate's `unsafe` code (beside [`crate::prefetch`]'s one hint): intrinsics called once
-//! the processor has been seen to have them, and loads and stores through pointers
-//! taken from arrays of the size they read or write.
+//! crate's `unsafe` code (beside [`crate::prefetch`]'s hints, which it asks for rows
+//! ahead through): intrinsics called once the processor has been seen to have them,
+//! and loads and stores through pointers taken from arrays of the size they read or
+//! write.
 
 use std::arch::x86_64::*;
 use std::sync::LazyLock;
@@ -26,6 +27,7 @@ use crate::grid::cells::LogOdds;
 use crate::grid::cells::p_occupied_table;
 use crate::grid::tiles::Tile;
 use crate::information::OBSERVED_TOLERANCE;
+use crate::prefetch::{prefetch, prefetch_l2};
 
 /// Whether this processor runs [`weigh_vbmi`].
 static AVAILABLE: LazyLock<bool> = LazyLock::new(|| {
@@ -74,10 +76,7 @@ pub(super) fn prefetch_start(groups: &[(&Tile, f64)]) {
     }
     for &(tile, _) in groups {
         let (rows, _) = tile.cells().as_chunks::<ROW>();
-        for row in &rows[..2] {
-            // SAFETY: SSE is part of x86-64; a prefetch reads nothing.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(row.as_ptr()) };
-        }
+        rows[..2].iter().for_each(prefetch);
     }
 }
 
@@ -263,19 +262,21 @@ const AHEAD: usize = 2;
 /// no change on intel).
 const AHEAD_L2: usize = 8;
 
-/// Asks for the row [`AHEAD`] rows after `row` of `tile` into the first-level cache,
-/// or, just past the last row, for the line of the tile's information sum, which
-/// [`super::kernel`] reads once the index is weighed (that load was two thirds of
-/// that step's samples on fr-clinic).
+/// Asks for `tile`'s row [`AHEAD`] rows after `row` into the first-level cache (just
+/// past the last row, for the line of the tile's information sum instead, which
+/// [`super::kernel`] reads once the index is weighed: that load was two thirds of that
+/// step's samples on fr-clinic), and its row [`AHEAD_L2`] rows after into the second.
 #[inline(always)]
-fn prefetch_row_ahead(tile: &Tile, rows: &[[LogOdds; ROW]], row: usize) {
-    let ahead = match rows.get(row + AHEAD) {
-        Some(ahead) => ahead.as_ptr(),
-        None if row + AHEAD == rows.len() => tile.information_addr().cast(),
-        None => return,
-    };
-    // SAFETY: SSE is part of x86-64; a prefetch reads nothing.
-    unsafe { _mm_prefetch::<_MM_HINT_T0>(ahead) };
+fn prefetch_rows_ahead(tile: &Tile, row: usize) {
+    let (rows, _) = tile.cells().as_chunks::<ROW>();
+    match rows.get(row + AHEAD) {
+        Some(ahead) => prefetch(ahead),
+        None if row + AHEAD == rows.len() => prefetch(tile.information_sum()),
+        None => {}
+    }
+    if let Some(ahead) = rows.get(row + AHEAD_L2) {
+        prefetch_l2(ahead);
+    }
 }
 
 /// Row by row, each row's sums held in registers while every distinct tile's row is
@@ -303,10 +304,7 @@ unsafe fn weigh_vbmi(
         unsafe { _mm512_loadu_si512(row.as_ptr().cast()) }
     };
     for (row, reference_row) in reference_rows.iter().enumerate() {
-        prefetch_row_ahead(reference, reference_rows, row);
-        if let Some(ahead) = reference_rows.get(row + AHEAD_L2) {
-            _mm_prefetch::<_MM_HINT_T1>(ahead.as_ptr());
-        }
+        prefetch_rows_ahead(reference, row);
         let r = load(reference_row);
         let mut sums = [_mm512_setzero_pd(); 8];
         let mut on_reference = weights.reference;
@@ -316,10 +314,7 @@ unsafe fn weigh_vbmi(
             // Every tile is read row by row alongside the others: too many short
             // streams for the hardware to prefetch (without this: 1.39 times the
             // measures' CPU on intel and on fr-clinic, first 800 updates).
-            prefetch_row_ahead(tile, tile_rows, row);
-            if let Some(ahead) = tile_rows.get(row + AHEAD_L2) {
-                _mm_prefetch::<_MM_HINT_T1>(ahead.as_ptr());
-            }
+            prefetch_rows_ahead(tile, row);
             let cells = load(&tile_rows[row]);
             let equal = _mm512_cmpeq_epi8_mask(cells, r);
             pure &= equal;

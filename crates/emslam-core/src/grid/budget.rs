@@ -212,7 +212,8 @@ mod tests {
         let tile = Arc::new(Tile::from_cells([0; crate::grid::tiles::TILE_CELLS]));
         assert_eq!(tile.cells().as_ptr() as usize % 64, 0);
         // The information sum the expected-map pass asks for sits in the next line.
-        let offset = tile.information_addr() as usize - tile.cells().as_ptr() as usize;
+        let offset =
+            std::ptr::from_ref(tile.information_sum()) as usize - tile.cells().as_ptr() as usize;
         assert_eq!(offset / 64, crate::grid::tiles::TILE_CELLS / 64);
     }
 

@@ -210,10 +210,10 @@ impl Tile {
         fixed as f64 * INFORMATION_UNIT_BITS
     }
 
-    /// Where [`Tile::information_bits`] reads, to ask for it ahead of time.
+    /// What [`Tile::information_bits`] reads, to ask for it ahead of time.
     #[inline]
-    pub(crate) fn information_addr(&self) -> *const u8 {
-        std::ptr::from_ref(&self.information).cast()
+    pub(crate) fn information_sum(&self) -> &AtomicU64 {
+        &self.information
     }
 
     /// The tile's information figures, computed on the first call after a write

@@ -363,13 +363,7 @@ pub struct ExpectedMapSummary {
 /// Indices in row-major order, and at each index the particles in order, so the
 /// jobs and their groups never depend on pointer addresses.
 fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, ExpectedMapStats) {
-    // A grid without room for a tile holds none.
-    let weighted: Vec<(&'a OccupancyGrid, f64)> = grids
-        .iter()
-        .zip(w)
-        .filter(|&(g, &wi)| wi > 0.0 && g.tile_span().is_some())
-        .map(|(&g, &wi)| (g, wi))
-        .collect();
+    let weighted = weighted_grids(grids, w);
     let jobs = match span_to_walk(&weighted) {
         Some(span) => jobs_over_span(&weighted, span),
         None => jobs_by_merging(&weighted),
@@ -384,6 +378,17 @@ fn tile_jobs<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> (Vec<TileJob<'a>>, E
         weighed_cells: 0,
     };
     (jobs, stats)
+}
+
+/// The grids the jobs are made of, with their weights: those of positive weight that
+/// have room for a tile (a grid without room holds none).
+fn weighted_grids<'a>(grids: &[&'a OccupancyGrid], w: &[f64]) -> Vec<(&'a OccupancyGrid, f64)> {
+    grids
+        .iter()
+        .zip(w)
+        .filter(|&(g, &wi)| wi > 0.0 && g.tile_span().is_some())
+        .map(|(&g, &wi)| (g, wi))
+        .collect()
 }
 
 /// How many times the grids' own slots the walk of [`span_to_walk`] may cover.
@@ -707,12 +712,7 @@ mod tests {
             }
             let refs: Vec<&OccupancyGrid> = grids.iter().collect();
             let w: Vec<f64> = (0..4).map(|i| if i == zero { 0.0 } else { 0.1 + i as f64 }).collect();
-            let weighted: Vec<(&OccupancyGrid, f64)> = refs
-                .iter()
-                .zip(&w)
-                .filter(|&(g, &wi)| wi > 0.0 && g.tile_span().is_some())
-                .map(|(&g, &wi)| (g, wi))
-                .collect();
+            let weighted = weighted_grids(&refs, &w);
             let merged = job_list(&jobs_by_merging(&weighted));
             let (jobs, stats) = tile_jobs(&refs, &w);
             proptest::prop_assert_eq!(&job_list(&jobs), &merged);

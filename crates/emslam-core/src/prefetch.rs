@@ -11,6 +11,13 @@
 //! On x86-64 the hints are SSE's `prefetcht0` and `prefetcht1`, which read nothing and
 //! cannot fault, so they are safe for any reference; elsewhere they do nothing.
 
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::{_MM_HINT_T0 as FIRST_LEVEL, _MM_HINT_T1 as SECOND_LEVEL};
+#[cfg(not(target_arch = "x86_64"))]
+const FIRST_LEVEL: i32 = 0;
+#[cfg(not(target_arch = "x86_64"))]
+const SECOND_LEVEL: i32 = 0;
+
 /// Asks for the cache line holding the start of `value` to be brought into the
 /// first-level cache. Changes nothing but timing.
 ///
@@ -23,25 +30,23 @@
 /// ```
 #[inline(always)]
 pub fn prefetch<T>(value: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: SSE is part of x86-64; a prefetch reads nothing and cannot fault.
-    unsafe {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(value).cast());
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = value;
+    hint::<FIRST_LEVEL, T>(value);
 }
 
 /// [`prefetch`] into the second-level cache only, for data wanted later than the
 /// next few hundred cycles.
 #[inline(always)]
 pub fn prefetch_l2<T>(value: &T) {
+    hint::<SECOND_LEVEL, T>(value);
+}
+
+/// The hint `LEVEL` (an `_MM_HINT_*` strategy on x86-64) for `value`'s line.
+#[inline(always)]
+fn hint<const LEVEL: i32, T>(value: &T) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: SSE is part of x86-64; a prefetch reads nothing and cannot fault.
     unsafe {
-        use std::arch::x86_64::{_MM_HINT_T1, _mm_prefetch};
-        _mm_prefetch::<_MM_HINT_T1>(std::ptr::from_ref(value).cast());
+        std::arch::x86_64::_mm_prefetch::<LEVEL>(std::ptr::from_ref(value).cast());
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = value;

@@ -22,12 +22,11 @@
 use std::arch::x86_64::*;
 use std::sync::LazyLock;
 
-use super::kernel::{Found, PERM, ROW, Weights};
+use super::kernel::{Found, PERM, ROW, Weights, prefetch_rows_ahead};
 use crate::grid::cells::LogOdds;
 use crate::grid::cells::p_occupied_table;
 use crate::grid::tiles::Tile;
 use crate::information::OBSERVED_TOLERANCE;
-use crate::prefetch::{prefetch, prefetch_l2};
 
 /// Whether this processor runs [`weigh_vbmi`].
 static AVAILABLE: LazyLock<bool> = LazyLock::new(|| {
@@ -53,6 +52,11 @@ static PLANES: LazyLock<[[u8; 256]; 4]> = LazyLock::new(|| {
     planes
 });
 
+/// Whether [`weigh`] runs here.
+pub(super) fn available() -> bool {
+    *AVAILABLE
+}
+
 /// Weighs an index's tiles into `found` as [`super::kernel`]'s portable build does, if
 /// the processor has the instructions; `false` (nothing done) otherwise.
 pub(super) fn weigh(
@@ -67,17 +71,6 @@ pub(super) fn weigh(
     // SAFETY: every feature `weigh_vbmi` enables was detected on this processor.
     unsafe { weigh_vbmi(reference, others, weights, found) };
     true
-}
-
-/// Asks for the first rows of an index's tiles, to be weighed next.
-pub(super) fn prefetch_start(groups: &[(&Tile, f64)]) {
-    if !*AVAILABLE {
-        return;
-    }
-    for &(tile, _) in groups {
-        let (rows, _) = tile.cells().as_chunks::<ROW>();
-        rows[..2].iter().for_each(prefetch);
-    }
 }
 
 /// The probabilities of 64 cells' values, as four vectors of 16 `f32` in [`PERM`]
@@ -252,30 +245,6 @@ unsafe fn add_row(sums: &mut [__m512d; 8], w: __m512d, p: &[__m512; 4]) {
             sums[2 * q] = _mm512_fmadd_pd(w, low, sums[2 * q]);
             sums[2 * q + 1] = _mm512_fmadd_pd(w, high, sums[2 * q + 1]);
         }
-    }
-}
-
-/// How many rows ahead of the one weighed each tile's row is asked for, into the
-/// first-level cache (4 measured 1.03 times the CPU of 2 on fr-clinic, 8 1.1 times)...
-const AHEAD: usize = 2;
-/// ... and into the second-level cache as well (0.975 of the CPU without, fr-clinic;
-/// no change on intel).
-const AHEAD_L2: usize = 8;
-
-/// Asks for `tile`'s row [`AHEAD`] rows after `row` into the first-level cache (just
-/// past the last row, for the line of the tile's information sum instead, which
-/// [`super::kernel`] reads once the index is weighed: that load was two thirds of that
-/// step's samples on fr-clinic), and its row [`AHEAD_L2`] rows after into the second.
-#[inline(always)]
-fn prefetch_rows_ahead(tile: &Tile, row: usize) {
-    let (rows, _) = tile.cells().as_chunks::<ROW>();
-    match rows.get(row + AHEAD) {
-        Some(ahead) => prefetch(ahead),
-        None if row + AHEAD == rows.len() => prefetch(tile.information_sum()),
-        None => {}
-    }
-    if let Some(ahead) = rows.get(row + AHEAD_L2) {
-        prefetch_l2(ahead);
     }
 }
 

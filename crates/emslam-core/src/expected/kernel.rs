@@ -32,6 +32,7 @@ use crate::grid::tiles::{TILE_CELLS, TILE_SIDE, Tile};
 use crate::information::{
     CellSums, EntropyMemo, OBSERVED_TOLERANCE, entropy_table_bits, histogram,
 };
+use crate::prefetch::{prefetch, prefetch_l2};
 
 /// Cells in a row of a tile.
 pub(super) const ROW: usize = TILE_SIDE as usize;
@@ -96,6 +97,9 @@ pub(super) struct Found {
     pub unobserved: u64,
     /// Cells that are not pure.
     pub weighed: u64,
+    /// Working memory of the AVX2 build: per tile other than the reference, the
+    /// mask of the current row's cells equal to the reference's.
+    pub equal: Vec<u64>,
 }
 
 impl Scratch {
@@ -113,6 +117,7 @@ impl Scratch {
                 exact: Box::new([0; 256]),
                 unobserved: 0,
                 weighed: 0,
+                equal: Vec::new(),
             },
         }
     }
@@ -150,6 +155,87 @@ impl Found {
         self.exact.fill(0);
         self.unobserved = 0;
         self.weighed = 0;
+    }
+}
+
+/// How many rows ahead of the one weighed the vector builds ask for each tile's row,
+/// into the first-level cache (4 measured 1.03 times the CPU of 2 on fr-clinic, 8 1.1 times)...
+const AHEAD: usize = 2;
+/// ... and into the second-level cache as well (0.975 of the CPU without, fr-clinic;
+/// no change on intel).
+const AHEAD_L2: usize = 8;
+
+/// Asks for `tile`'s row [`AHEAD`] rows after `row` into the first-level cache (just
+/// past the last row, for the line of the tile's information sum instead, which
+/// [`measure`] reads once the index is weighed: that load was two thirds of that
+/// step's samples on fr-clinic), and its row [`AHEAD_L2`] rows after into the second.
+#[inline(always)]
+pub(super) fn prefetch_rows_ahead(tile: &Tile, row: usize) {
+    let (rows, _) = tile.cells().as_chunks::<ROW>();
+    match rows.get(row + AHEAD) {
+        Some(ahead) => prefetch(ahead),
+        None if row + AHEAD == rows.len() => prefetch(tile.information_sum()),
+        None => {}
+    }
+    if let Some(ahead) = rows.get(row + AHEAD_L2) {
+        prefetch_l2(ahead);
+    }
+}
+
+/// Asks for the first rows of an index's tiles, to be weighed next by a vector build
+/// (the portable one, the reference, asks for nothing).
+pub(super) fn prefetch_start(groups: &[(&Tile, f64)]) {
+    if Build::best() == Build::Portable {
+        return;
+    }
+    for &(tile, _) in groups {
+        let (rows, _) = tile.cells().as_chunks::<ROW>();
+        rows[..2].iter().for_each(prefetch);
+    }
+}
+
+/// The builds of the weighing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Build {
+    /// [`weigh_portable`], any processor.
+    Portable,
+    /// [`super::avx2`].
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// [`super::avx512`].
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Build {
+    /// The fastest build this processor runs.
+    pub(super) fn best() -> Build {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if super::avx512::available() {
+                return Build::Avx512;
+            }
+            if super::avx2::available() {
+                return Build::Avx2;
+            }
+        }
+        Build::Portable
+    }
+
+    /// Every build this processor runs, the portable one first.
+    #[cfg(test)]
+    pub(super) fn available() -> Vec<Build> {
+        let mut builds = vec![Build::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if super::avx2::available() {
+                builds.push(Build::Avx2);
+            }
+            if super::avx512::available() {
+                builds.push(Build::Avx512);
+            }
+        }
+        builds
     }
 }
 
@@ -213,6 +299,17 @@ pub(super) fn expected_tile(
     out: Option<&mut [f32; TILE_CELLS]>,
     scratch: &mut Scratch,
 ) -> TileOutcome {
+    expected_tile_with(Build::best(), groups, out, scratch)
+}
+
+/// [`expected_tile`] with the weighing of `build` (which the processor must run), or
+/// the portable one where a stored map is to be filled.
+fn expected_tile_with(
+    build: Build,
+    groups: &[(&Tile, f64)],
+    out: Option<&mut [f32; TILE_CELLS]>,
+    scratch: &mut Scratch,
+) -> TileOutcome {
     let p_table = p_occupied_table();
     let Some((&(reference, reference_weight), others)) = groups.split_first() else {
         if let Some(o) = out {
@@ -254,11 +351,19 @@ pub(super) fn expected_tile(
     };
     let found = &mut scratch.found;
     found.clear();
-    // The vector build measures; a stored map is filled by the portable one.
+    // The vector builds measure; a stored map is filled by the portable one.
     #[cfg(target_arch = "x86_64")]
-    if out.is_none() && super::avx512::weigh(reference, others, weights, found) {
-        return measure(groups, total, scratch);
+    if out.is_none() {
+        let weighed = match build {
+            Build::Avx512 => super::avx512::weigh(reference, others, weights, found),
+            Build::Avx2 => super::avx2::weigh(reference, others, weights, found),
+            Build::Portable => false,
+        };
+        if weighed {
+            return measure(groups, total, scratch);
+        }
     }
+    let _ = build;
     weigh_dispatched(reference.cells(), others, weights, found, out);
     measure(groups, total, scratch)
 }
@@ -452,13 +557,17 @@ fn weighted_information_bits(groups: &[(&Tile, f64)], by_information: &mut Vec<(
     by_information.iter().fold(0.0, |sum, &(i, w)| sum + w * i)
 }
 
-/// The portable build, whatever the processor offers: what the tests compare the
-/// vector build with.
+/// [`expected_tile`] through the weighing of `build` (which the processor must run),
+/// the portable one filling a stored map: what the tests compare the builds with.
 #[cfg(test)]
-pub(super) fn expected_tile_portable(
+pub(super) fn expected_tile_by(
+    build: Build,
     groups: &[(&Tile, f64)],
     scratch: &mut Scratch,
 ) -> TileOutcome {
-    let mut out = Box::new([0.0f32; TILE_CELLS]);
-    expected_tile(groups, Some(&mut out), scratch)
+    if build == Build::Portable {
+        let mut out = Box::new([0.0f32; TILE_CELLS]);
+        return expected_tile_with(build, groups, Some(&mut out), scratch);
+    }
+    expected_tile_with(build, groups, None, scratch)
 }

@@ -74,9 +74,14 @@ use rayon::prelude::*;
 
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
 mod avx512;
 mod kernel;
 
+#[cfg(test)]
+use kernel::Build;
 use kernel::{Scratch, TileOutcome, expected_tile};
 
 use crate::OccupancyGrid;
@@ -511,9 +516,8 @@ fn run_jobs(
                 // The next index's first rows, asked for while this one is weighed
                 // (0.95 of the measures' CPU on fr-clinic, whose tiles come from
                 // memory; 0.985 on intel).
-                #[cfg(target_arch = "x86_64")]
                 if let Some(next) = chunk.get(i + 1) {
-                    avx512::prefetch_start(&next.groups);
+                    kernel::prefetch_start(&next.groups);
                 }
                 let mut out = materialize.then(zeroed_tile);
                 let outcome = expected_tile(&job.groups, out.as_deref_mut(), &mut scratch);
@@ -912,14 +916,18 @@ mod tests {
             assert!(jobs.iter().any(|j| j.groups.len() > 1));
             let mut scratch = Scratch::new();
             for job in &jobs {
+                let portable = kernel::expected_tile_by(Build::Portable, &job.groups, &mut scratch);
+                for build in Build::available() {
+                    let built = kernel::expected_tile_by(build, &job.groups, &mut scratch);
+                    assert_eq!(built.em, portable.em, "{build:?} at {:?}", job.index);
+                    assert_eq!(built.weighed_cells, portable.weighed_cells);
+                    assert_eq!(
+                        built.particle_information_bits.to_bits(),
+                        portable.particle_information_bits.to_bits()
+                    );
+                }
                 let dispatched = expected_tile(&job.groups, None, &mut scratch);
-                let portable = kernel::expected_tile_portable(&job.groups, &mut scratch);
-                assert_eq!(dispatched.em, portable.em, "{:?}", job.index);
-                assert_eq!(dispatched.weighed_cells, portable.weighed_cells);
-                assert_eq!(
-                    dispatched.particle_information_bits.to_bits(),
-                    portable.particle_information_bits.to_bits()
-                );
+                assert_eq!(dispatched.em, portable.em);
             }
         }
     }

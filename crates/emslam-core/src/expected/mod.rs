@@ -676,7 +676,7 @@ pub fn expected_map_dense(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::cells::p_occupied_table;
+    use crate::grid::cells::{LogOdds, p_occupied_table};
 
     /// A job as (index, [(tile address, weight bits)], holders), comparable.
     type JobRow = (TileIndex, Vec<(usize, u64)>, usize);
@@ -928,6 +928,84 @@ mod tests {
                 }
                 let dispatched = expected_tile(&job.groups, None, &mut scratch);
                 assert_eq!(dispatched.em, portable.em);
+            }
+        }
+    }
+
+    /// One row of a tile derived from a reference row: how it differs.
+    #[derive(Clone, Copy, Debug)]
+    enum RowChange {
+        /// Equal to the reference's row.
+        Same,
+        /// These columns set to this value (a few cells, as a scan writes them).
+        Cells(u64, i8),
+        /// Every cell from a seed: the tiles of lineages that split long ago.
+        All(u8),
+    }
+
+    fn row_change() -> impl proptest::strategy::Strategy<Value = RowChange> {
+        use proptest::prelude::*;
+        prop_oneof![
+            3 => Just(RowChange::Same),
+            3 => (any::<u64>(), any::<i8>()).prop_map(|(m, v)| RowChange::Cells(m & m.rotate_left(7), v)),
+            1 => any::<u8>().prop_map(RowChange::All),
+        ]
+    }
+
+    proptest::proptest! {
+        /// Every build of the weighing gives the portable one's bits, on tiles whose
+        /// rows equal the reference's, differ in a few cells or in all, with the
+        /// reference's values written back, some particles holding no tile, and
+        /// every value of the table.
+        #[test]
+        fn every_build_gives_the_portable_bits_on_random_tiles(
+            seed in proptest::prelude::any::<u64>(),
+            changes in proptest::collection::vec(
+                proptest::collection::vec(row_change(), TILE_SIDE as usize),
+                0..6,
+            ),
+            raw in proptest::collection::vec(0.0..1.0f64, 7),
+            missing in 0.0..0.5f64,
+        ) {
+            let mut state = seed | 1;
+            let mut next = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state
+            };
+            let reference: [LogOdds; TILE_CELLS] = std::array::from_fn(|_| next() as u8 as i8);
+            let mut tiles = vec![Tile::from_cells(reference)];
+            for rows in &changes {
+                let mut cells = reference;
+                for (row, change) in rows.iter().enumerate() {
+                    let cells = &mut cells[row * 64..row * 64 + 64];
+                    match *change {
+                        RowChange::Same => {}
+                        RowChange::Cells(mask, v) => (0..64)
+                            .filter(|c| mask >> c & 1 == 1)
+                            .for_each(|c| cells[c] = v),
+                        RowChange::All(s) => cells
+                            .iter_mut()
+                            .enumerate()
+                            .for_each(|(c, x)| *x = (c as u8).wrapping_mul(s | 1) as i8),
+                    }
+                }
+                tiles.push(Tile::from_cells(cells));
+            }
+            let total: f64 = raw[..tiles.len()].iter().sum::<f64>() + 1e-3;
+            let scale = (1.0 - missing) / total;
+            let groups: Vec<(&Tile, f64)> = tiles
+                .iter()
+                .zip(&raw)
+                .map(|(t, &w)| (t, (w + 1e-3 / tiles.len() as f64) * scale))
+                .collect();
+            let mut scratch = Scratch::new();
+            let portable = kernel::expected_tile_by(Build::Portable, &groups, &mut scratch);
+            for build in Build::available() {
+                let built = kernel::expected_tile_by(build, &groups, &mut scratch);
+                proptest::prop_assert_eq!(built.em, portable.em, "{:?}", build);
+                proptest::prop_assert_eq!(built.weighed_cells, portable.weighed_cells);
             }
         }
     }

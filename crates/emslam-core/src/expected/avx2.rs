@@ -1,26 +1,27 @@
 //! The weighing of [`super::kernel`] with AVX2 and FMA, for the processors without
 //! AVX-512 VBMI: most laptops', and many servers'.
 //!
-//! The portable loop looks each probability up with a scalar load and compares, rounds
-//! and files each weighed cell one by one; on such a machine the measures cost half
-//! the mapping on intel and two and a half times it on fr-clinic. Here the look-ups
-//! are gathers (eight cells per instruction from the 256-entry `f32` table, which
-//! stays in the first-level cache), each tile's rows are asked for ahead of use as in
-//! the AVX-512 build, and a row's cells are rounded, compared and filed eight at a
-//! time: the cells for the logarithms are packed by a permute chosen by their mask
-//! ([`COMPRESS`]).
+//! There the portable loop, a scalar look-up and a compare, round and filing per cell,
+//! ran the measures at 40–45 % of the mapping on intel and at 2.4 times it on
+//! fr-clinic. Here a row's cells are handled eight at a time: the look-ups are eight
+//! scalar loads put into one vector (the gather instruction was slower, see
+//! [`lookup8`]), an octet of pure cells gets no sums and an octet where a tile holds
+//! the reference's values reuses the reference's probabilities (on intel most
+//! differing rows differ in a few cells), each tile's rows are asked for ahead of use
+//! as in the AVX-512 build, and the weighed cells are rounded, compared and packed
+//! for the logarithms by a permute chosen by their mask ([`COMPRESS`]).
 //!
 //! The sixteen vector registers hold the `f64` sums of half a row, so a row is weighed
 //! in two halves of 32 cells; which tiles' rows equal the reference's is found first
 //! for the whole row, since it sets the row's `W_on_r`. Every cell's sum is the same
 //! chain of fused multiply-adds as in the portable build, and the cells handed to the
-//! logarithms leave in the portable build's [`PERM`] order, so the three builds give
-//! the same bits (checked by the tests on every shape of row).
+//! logarithms leave in the portable build's order ([`super::kernel::PERM`]), so the
+//! three builds give the same bits (checked by the tests on fixed and on random
+//! tiles).
 //!
-//! Gathers and vector loads and stores go through pointers, so this module holds
-//! `unsafe` code: intrinsics called once the processor has been seen to have them,
-//! and loads and stores through pointers taken from arrays of the size they read or
-//! write.
+//! Vector loads and stores go through pointers, so this module holds `unsafe` code:
+//! intrinsics called once the processor has been seen to have them, and loads and
+//! stores through pointers taken from arrays of the size they read or write.
 
 use std::arch::x86_64::*;
 use std::sync::LazyLock;
@@ -81,9 +82,9 @@ pub(super) fn weigh(
 /// (little-endian), from `table` ([`p_occupied_table`], asked for once per index:
 /// asked for here, its check of being initialised sat on every look-up's path).
 ///
-/// Eight scalar loads inserted into a vector: on the Zen 3 these figures were taken
-/// on, that is 0.23 ns per cell against 0.44–0.67 ns for the 8-lane gather
-/// instruction, which the processor runs as a sequence of loads anyway.
+/// Eight scalar loads put into a vector: on the AMD EPYC (Zen 3) these figures were
+/// taken on, 0.23 ns per cell in a loop of look-ups and adds, against 0.44–0.67 ns
+/// for the 8-lane gather instruction in the same loop.
 ///
 /// # Safety
 /// The processor must have the features [`weigh_avx2`] enables (its only caller).

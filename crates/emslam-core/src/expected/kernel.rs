@@ -18,12 +18,13 @@
 //! `(S · p(v) + ½(1 − S)) as f32`, the value a tile held alone gives, so such cells are
 //! only counted by value and each value is measured once.
 //!
-//! Two builds compute it: [`super::avx512`], 64 cells per instruction where the
-//! processor has AVX-512 VBMI (the table look-ups as byte permutes), and the portable
-//! loop here, which also fills a stored map. Their arithmetic is the same exactly
-//! rounded IEEE operations in the same order for every cell, the cells left to the
-//! vectorised logarithm are handed over in the same order ([`PERM`]), and the counts
-//! are order-free integers, so both give the same bits.
+//! Three builds compute it ([`Build`]): [`super::avx512`], 64 cells per instruction
+//! where the processor has AVX-512 VBMI (the table look-ups as byte permutes),
+//! [`super::avx2`], eight cells per instruction where it has AVX2 and FMA, and the
+//! portable loop here, which also fills a stored map. Their arithmetic is the same
+//! exactly rounded IEEE operations in the same order for every cell, the cells left to
+//! the vectorised logarithm are handed over in the same order ([`PERM`]), and the
+//! counts are order-free integers, so all three give the same bits.
 
 use crate::entropy::entropy_sum_bits;
 use crate::grid::cells::LogOdds;

@@ -39,8 +39,10 @@
 //! 22 000 distinct tiles over 750 to 5 800 indices, because its particles' lineages
 //! stay apart for hundreds of metres, and 90 % of their cells differ). Where the
 //! processor has AVX-512 VBMI (`avx512`), the look-ups are byte permutes, 64 cells per
-//! instruction, and the pass is bound by reading the tiles; elsewhere the same
-//! arithmetic runs cell by cell (`kernel`).
+//! instruction, and the pass is bound by reading the tiles; where it has AVX2 and FMA
+//! (`avx2`), eight cells at a time, skipping the look-ups of the octets where a tile
+//! holds the reference's values; elsewhere the same arithmetic runs cell by cell
+//! (`kernel`). All three give the same bits.
 //!
 //! Why it streams rather than keeping state between steps: a step *writes* little
 //! (on intel 2–7 % of the (distinct tile, 8 × 8 block) pairs change per update), but

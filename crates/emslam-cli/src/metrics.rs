@@ -223,6 +223,7 @@ impl MetricsRecorder {
             "metrics_every": self.every,
             "metrics_rows": rows,
             "metrics_time_s": self.measure_s,
+            "measure_kernel": emslam_core::expected::kernel_build(),
             "measure_mean_ms": if rows > 0 { 1e3 * self.measure_s / rows as f64 } else { 0.0 },
             "measure_last_ms": 1e3 * self.last_measure_s,
             "measure_final_best_ms": final_measure_ms,

@@ -124,6 +124,10 @@ fn map_writes_one_row_of_measures_per_update() {
     assert_eq!(snapshots, updates.div_ceil(5));
     assert!(summary["metrics_time_s"].as_f64().unwrap() >= 0.0);
     assert_eq!(summary["uncertainty"]["metrics_rows"], updates);
+    assert_eq!(
+        summary["uncertainty"]["measure_kernel"],
+        emslam_core::expected::kernel_build()
+    );
 
     let (header, rows) = read_csv(&out.join("metrics.csv"));
     let col = |name: &str| {

@@ -197,9 +197,10 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
     let (mapping_s, measures_s) = (mapping_ns as f64 * 1e-9, measure_ns as f64 * 1e-9);
     let updates = samples.len();
     println!(
-        "{name}: {updates} updates, {} particles, {} threads, {:.1} s wall",
+        "{name}: {updates} updates, {} particles, {} threads, {} kernel, {:.1} s wall",
         session.filter().particles().len(),
         rayon::current_num_threads(),
+        emslam_core::expected::kernel_build(),
         wall.elapsed().as_secs_f64()
     );
     let per_update: Vec<f64> = samples.iter().map(|s| s.measure_ms).collect();

@@ -100,6 +100,48 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     (header, rows)
 }
 
+/// The build of the expected-map pass named by `EMSLAM_KERNEL` runs and says so, and
+/// every build writes the same measures, byte for byte, as the fastest one.
+#[test]
+fn every_build_of_the_pass_writes_the_same_measures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = corridor_log(tmp.path());
+    let run = |kernel: Option<&str>| {
+        let out = tmp.path().join(kernel.unwrap_or("default"));
+        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_emslam"));
+        command.args(["map", log.to_str().unwrap(), "--quiet", "--particles", "5"]);
+        command.arg("--out").arg(&out);
+        match kernel {
+            Some(k) => command.env("EMSLAM_KERNEL", k),
+            None => command.env_remove("EMSLAM_KERNEL"),
+        };
+        let o = command.output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        let kernel = summary["uncertainty"]["measure_kernel"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        let files =
+            ["metrics.csv", "expected_map.pgm"].map(|f| std::fs::read(out.join(f)).unwrap());
+        (kernel, files)
+    };
+    let (fastest, expected) = run(None);
+    for name in ["portable", "avx2", "avx512-vbmi"] {
+        let (kernel, files) = run(Some(name));
+        // A build this processor cannot run is not chosen.
+        assert!(kernel == name || kernel == fastest, "{name}: ran {kernel}");
+        assert!(
+            files == expected,
+            "{kernel} wrote other measures than {fastest}"
+        );
+    }
+    let (kernel, _) = run(Some("portable"));
+    assert_eq!(kernel, "portable");
+}
+
 #[test]
 fn map_writes_one_row_of_measures_per_update() {
     let tmp = tempfile::tempdir().unwrap();

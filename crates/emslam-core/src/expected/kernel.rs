@@ -34,6 +34,7 @@ use crate::information::{
     CellSums, EntropyMemo, OBSERVED_TOLERANCE, entropy_table_bits, histogram,
 };
 use crate::prefetch::{prefetch, prefetch_l2};
+use std::sync::LazyLock;
 
 /// Cells in a row of a tile.
 pub(super) const ROW: usize = TILE_SIDE as usize;
@@ -186,7 +187,7 @@ pub(super) fn prefetch_rows_ahead(tile: &Tile, row: usize) {
 /// Asks for the first rows of an index's tiles, to be weighed next by a vector build
 /// (the portable one, the reference, asks for nothing).
 pub(super) fn prefetch_start(groups: &[(&Tile, f64)]) {
-    if Build::best() == Build::Portable {
+    if Build::chosen() == Build::Portable {
         return;
     }
     for &(tile, _) in groups {
@@ -210,21 +211,11 @@ pub(super) enum Build {
 
 impl Build {
     /// The fastest build this processor runs.
-    pub(super) fn best() -> Build {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if super::avx512::available() {
-                return Build::Avx512;
-            }
-            if super::avx2::available() {
-                return Build::Avx2;
-            }
-        }
-        Build::Portable
+    fn fastest() -> Build {
+        *Build::available().last().unwrap_or(&Build::Portable)
     }
 
-    /// Every build this processor runs, the portable one first.
-    #[cfg(test)]
+    /// Every build this processor runs, the portable one first and the fastest last.
     pub(super) fn available() -> Vec<Build> {
         let mut builds = vec![Build::Portable];
         #[cfg(target_arch = "x86_64")]
@@ -237,6 +228,33 @@ impl Build {
             }
         }
         builds
+    }
+
+    /// The name [`super::kernel_build`] gives it, and `EMSLAM_KERNEL` takes.
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            Build::Portable => "portable",
+            #[cfg(target_arch = "x86_64")]
+            Build::Avx2 => "avx2",
+            #[cfg(target_arch = "x86_64")]
+            Build::Avx512 => "avx512-vbmi",
+        }
+    }
+
+    /// The build asked for by `name` if this processor runs it, else the fastest.
+    pub(super) fn select(name: Option<&str>) -> Build {
+        Build::available()
+            .into_iter()
+            .find(|b| Some(b.name()) == name)
+            .unwrap_or_else(Build::fastest)
+    }
+
+    /// The build the pass runs: the fastest, unless the environment variable
+    /// `EMSLAM_KERNEL` names another this processor runs (read once).
+    pub(super) fn chosen() -> Build {
+        static CHOSEN: LazyLock<Build> =
+            LazyLock::new(|| Build::select(std::env::var("EMSLAM_KERNEL").ok().as_deref()));
+        *CHOSEN
     }
 }
 
@@ -300,7 +318,7 @@ pub(super) fn expected_tile(
     out: Option<&mut [f32; TILE_CELLS]>,
     scratch: &mut Scratch,
 ) -> TileOutcome {
-    expected_tile_with(Build::best(), groups, out, scratch)
+    expected_tile_with(Build::chosen(), groups, out, scratch)
 }
 
 /// [`expected_tile`] with the weighing of `build` (which the processor must run), or

@@ -91,10 +91,15 @@ use crate::grid::CellRect;
 use crate::grid::tiles::{CellIndex, TILE_CELLS, TILE_SIDE, Tile, TileIndex};
 use crate::information::{CellSums, EntropyRegion, GridInformation, information_over};
 
-/// Which build of the expected-map pass this processor runs: `"avx512-vbmi"`,
-/// `"avx2"` or `"portable"`. All give the same bits; they differ in speed (on an
-/// AVX2-only Zen 3 the AVX2 build measured 0.62 of the portable one's CPU on intel and
-/// fr-clinic), so benchmarks print it beside their figures.
+/// Which build of the expected-map pass runs: `"avx512-vbmi"`, `"avx2"` or
+/// `"portable"`. All give the same bits; they differ in speed (on an AVX2-only Zen 3
+/// the AVX2 build measured 0.62 of the portable one's CPU on intel and fr-clinic), so
+/// benchmarks print it beside their figures.
+///
+/// The fastest build the processor runs is chosen, unless the environment variable
+/// `EMSLAM_KERNEL` names another it runs (read once, at the first expected map), to
+/// compare builds or to check that they agree; a name the processor cannot run is
+/// ignored, and this function says what runs.
 ///
 /// # Example
 /// ```
@@ -102,13 +107,7 @@ use crate::information::{CellSums, EntropyRegion, GridInformation, information_o
 /// assert!(["avx512-vbmi", "avx2", "portable"].contains(&build));
 /// ```
 pub fn kernel_build() -> &'static str {
-    match kernel::Build::best() {
-        kernel::Build::Portable => "portable",
-        #[cfg(target_arch = "x86_64")]
-        kernel::Build::Avx2 => "avx2",
-        #[cfg(target_arch = "x86_64")]
-        kernel::Build::Avx512 => "avx512-vbmi",
-    }
+    kernel::Build::chosen().name()
 }
 
 /// Why a set of weights cannot be normalised into a probability distribution.
@@ -1028,6 +1027,21 @@ mod tests {
                 let built = kernel::expected_tile_by(build, &groups, &mut scratch);
                 proptest::prop_assert_eq!(built.em, portable.em, "{:?}", build);
                 proptest::prop_assert_eq!(built.weighed_cells, portable.weighed_cells);
+            }
+        }
+    }
+
+    #[test]
+    fn a_named_build_is_chosen_only_where_it_runs() {
+        let available = Build::available();
+        let fastest = *available.last().unwrap();
+        assert_eq!(Build::select(None), fastest);
+        assert_eq!(Build::select(Some("no such build")), fastest);
+        for name in ["portable", "avx2", "avx512-vbmi"] {
+            let chosen = Build::select(Some(name));
+            match available.iter().find(|b| b.name() == name) {
+                Some(&build) => assert_eq!(chosen, build),
+                None => assert_eq!(chosen, fastest, "{name} does not run here"),
             }
         }
     }

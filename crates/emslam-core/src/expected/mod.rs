@@ -980,7 +980,7 @@ mod tests {
         /// every value of the table.
         #[test]
         fn every_build_gives_the_portable_bits_on_random_tiles(
-            seed in proptest::prelude::any::<u64>(),
+            reference in proptest::collection::vec(proptest::prelude::any::<i8>(), TILE_CELLS),
             changes in proptest::collection::vec(
                 proptest::collection::vec(row_change(), TILE_SIDE as usize),
                 0..6,
@@ -988,14 +988,7 @@ mod tests {
             raw in proptest::collection::vec(0.0..1.0f64, 7),
             missing in 0.0..0.5f64,
         ) {
-            let mut state = seed | 1;
-            let mut next = move || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                state
-            };
-            let reference: [LogOdds; TILE_CELLS] = std::array::from_fn(|_| next() as u8 as i8);
+            let reference: [LogOdds; TILE_CELLS] = reference.try_into().unwrap();
             let mut tiles = vec![Tile::from_cells(reference)];
             for rows in &changes {
                 let mut cells = reference;

@@ -87,7 +87,8 @@ pub(super) fn weigh(
 /// for the 8-lane gather instruction in the same loop.
 ///
 /// # Safety
-/// The processor must have the features [`weigh_avx2`] enables (its only caller).
+/// The processor must have the features [`weigh_avx2`] enables (every caller is
+/// inlined into it).
 #[inline(always)]
 unsafe fn lookup8(values: u64, table: &[f32; 256]) -> __m256 {
     let p = |j: u32| table[(values >> (8 * j)) as u8 as usize];

@@ -26,6 +26,8 @@
 //! the vectorised logarithm are handed over in the same order ([`PERM`]), and the
 //! counts are order-free integers, so all three give the same bits.
 
+use std::sync::LazyLock;
+
 use crate::entropy::entropy_sum_bits;
 use crate::grid::cells::LogOdds;
 use crate::grid::cells::p_occupied_table;
@@ -34,7 +36,6 @@ use crate::information::{
     CellSums, EntropyMemo, OBSERVED_TOLERANCE, entropy_table_bits, histogram,
 };
 use crate::prefetch::{prefetch, prefetch_l2};
-use std::sync::LazyLock;
 
 /// Cells in a row of a tile.
 pub(super) const ROW: usize = TILE_SIDE as usize;
@@ -161,7 +162,8 @@ impl Found {
 }
 
 /// How many rows ahead of the one weighed the vector builds ask for each tile's row,
-/// into the first-level cache (4 measured 1.03 times the CPU of 2 on fr-clinic, 8 1.1 times)...
+/// into the first-level cache (AVX-512 build: 4 measured 1.03 times the CPU of 2 on
+/// fr-clinic, 8 1.1 times; AVX2 build: 4 no different from 2 on intel)...
 const AHEAD: usize = 2;
 /// ... and into the second-level cache as well (0.975 of the CPU without, fr-clinic;
 /// no change on intel).
@@ -382,6 +384,8 @@ fn expected_tile_with(
             return measure(groups, total, scratch);
         }
     }
+    // Elsewhere only the portable build exists.
+    #[cfg(not(target_arch = "x86_64"))]
     let _ = build;
     weigh_dispatched(reference.cells(), others, weights, found, out);
     measure(groups, total, scratch)

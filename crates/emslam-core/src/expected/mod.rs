@@ -93,8 +93,8 @@ use crate::information::{CellSums, EntropyRegion, GridInformation, information_o
 
 /// Which build of the expected-map pass runs: `"avx512-vbmi"`, `"avx2"` or
 /// `"portable"`. All give the same bits; they differ in speed (on an AVX2-only Zen 3
-/// the AVX2 build measured 0.62 of the portable one's CPU on intel and fr-clinic), so
-/// benchmarks print it beside their figures.
+/// the AVX2 build took 0.41–0.58 of the portable one's CPU on intel and 0.64 on
+/// fr-clinic), so benchmarks print it beside their figures.
 ///
 /// The fastest build the processor runs is chosen, unless the environment variable
 /// `EMSLAM_KERNEL` names another it runs (read once, at the first expected map), to

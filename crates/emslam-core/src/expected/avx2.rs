@@ -69,12 +69,13 @@ pub(super) fn weigh(
     others: &[(&Tile, f64)],
     weights: Weights,
     found: &mut Found,
+    equal: &mut Vec<u64>,
 ) -> bool {
     if !available() {
         return false;
     }
     // SAFETY: every feature `weigh_avx2` enables was detected on this processor.
-    unsafe { weigh_avx2(reference, others, weights, found) };
+    unsafe { weigh_avx2(reference, others, weights, found, equal) };
     true
 }
 
@@ -300,8 +301,9 @@ unsafe fn weigh_row(
     }
 }
 
-/// Row by row: which tiles' rows equal the reference's, then, unless every cell is
-/// pure, the row weighed in two halves ([`weigh_row`]).
+/// Row by row: which tiles' rows equal the reference's (into `equal`, one mask per
+/// tile of `others`), then, unless every cell is pure, the row weighed in two halves
+/// ([`weigh_row`]).
 ///
 /// # Safety
 /// The processor must have every feature enabled here.
@@ -311,11 +313,11 @@ unsafe fn weigh_avx2(
     others: &[(&Tile, f64)],
     weights: Weights,
     found: &mut Found,
+    equal: &mut Vec<u64>,
 ) {
     let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
     let half_missing = weights.half_missing();
     let table = p_occupied_table();
-    let mut equal = std::mem::take(&mut found.equal);
     equal.clear();
     equal.resize(others.len(), 0);
     for (row, reference_row) in reference_rows.iter().enumerate() {
@@ -345,7 +347,7 @@ unsafe fn weigh_avx2(
                 row,
                 reference_row,
                 others,
-                &equal,
+                equal,
                 pure,
                 on_reference,
                 half_missing,
@@ -354,5 +356,4 @@ unsafe fn weigh_avx2(
             )
         };
     }
-    found.equal = equal;
 }

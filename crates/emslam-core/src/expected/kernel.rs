@@ -78,6 +78,9 @@ pub(super) struct Scratch {
     pub(super) found: Found,
     /// The tiles' information sums with their summed weights.
     by_information: Vec<(f64, f64)>,
+    /// Working memory of the AVX2 build: per tile other than the reference, the
+    /// mask of the current row's cells equal to the reference's.
+    equal: Vec<u64>,
 }
 
 /// What the weighing of one tile index leaves for [`expected_tile`] to measure.
@@ -100,9 +103,6 @@ pub(super) struct Found {
     pub unobserved: u64,
     /// Cells that are not pure.
     pub weighed: u64,
-    /// Working memory of the AVX2 build: per tile other than the reference, the
-    /// mask of the current row's cells equal to the reference's.
-    pub equal: Vec<u64>,
 }
 
 impl Scratch {
@@ -120,8 +120,8 @@ impl Scratch {
                 exact: Box::new([0; 256]),
                 unobserved: 0,
                 weighed: 0,
-                equal: Vec::new(),
             },
+            equal: Vec::new(),
         }
     }
 
@@ -377,7 +377,9 @@ fn expected_tile_with(
     if out.is_none() {
         let weighed = match build {
             Build::Avx512 => super::avx512::weigh(reference, others, weights, found),
-            Build::Avx2 => super::avx2::weigh(reference, others, weights, found),
+            Build::Avx2 => {
+                super::avx2::weigh(reference, others, weights, found, &mut scratch.equal)
+            }
             Build::Portable => false,
         };
         if weighed {

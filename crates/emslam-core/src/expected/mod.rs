@@ -938,7 +938,8 @@ mod tests {
             let mut scratch = Scratch::new();
             for job in &jobs {
                 let portable = kernel::expected_tile_by(Build::Portable, &job.groups, &mut scratch);
-                for build in Build::available() {
+                // Past the portable build, which comes first.
+                for build in Build::available().into_iter().skip(1) {
                     let built = kernel::expected_tile_by(build, &job.groups, &mut scratch);
                     assert_eq!(built.em, portable.em, "{build:?} at {:?}", job.index);
                     assert_eq!(built.weighed_cells, portable.weighed_cells);
@@ -1016,7 +1017,8 @@ mod tests {
                 .collect();
             let mut scratch = Scratch::new();
             let portable = kernel::expected_tile_by(Build::Portable, &groups, &mut scratch);
-            for build in Build::available() {
+            // Past the portable build, which comes first.
+            for build in Build::available().into_iter().skip(1) {
                 let built = kernel::expected_tile_by(build, &groups, &mut scratch);
                 proptest::prop_assert_eq!(built.em, portable.em, "{:?}", build);
                 proptest::prop_assert_eq!(built.weighed_cells, portable.weighed_cells);

@@ -4,12 +4,13 @@
 //! There the portable loop, a scalar look-up and a compare, round and filing per cell,
 //! ran the measures at 40–45 % of the mapping on intel and at 2.4 times it on
 //! fr-clinic. Here a row's cells are handled eight at a time: the look-ups are eight
-//! scalar loads put into one vector (the gather instruction was slower, see
-//! [`lookup8`]), an octet of pure cells gets no sums and an octet where a tile holds
-//! the reference's values reuses the reference's probabilities (on intel most
-//! differing rows differ in a few cells), each tile's rows are asked for ahead of use
-//! as in the AVX-512 build, and the weighed cells are rounded, compared and packed
-//! for the logarithms by a permute chosen by their mask ([`COMPRESS`]).
+//! scalar loads put into vectors (the gather instruction was slower, see [`lookup8`];
+//! a tile's cells are looked up as `f64`, [`lookup8_pd`]), an octet of pure cells
+//! gets no sums and an octet where a tile holds the reference's values reuses the
+//! reference's probabilities (on intel most differing rows differ in a few cells),
+//! each tile's rows are asked for ahead of use as in the AVX-512 build, and the
+//! weighed cells are rounded, compared and packed for the logarithms by a permute
+//! chosen by their mask ([`COMPRESS`]).
 //!
 //! The sixteen vector registers hold the `f64` sums of half a row, so a row is weighed
 //! in two halves of 32 cells; which tiles' rows equal the reference's is found first
@@ -97,11 +98,46 @@ unsafe fn lookup8(values: u64, table: &[f32; 256]) -> __m256 {
     unsafe { _mm256_setr_ps(p(0), p(1), p(2), p(3), p(4), p(5), p(6), p(7)) }
 }
 
-/// The cells `8k..8k + 8` of a half row, as the bytes of a `u64`.
+/// [`p_occupied_table`] widened to `f64`, for the tiles other than the reference.
+static P_WIDE: LazyLock<[f64; 256]> = LazyLock::new(|| p_occupied_table().map(f64::from));
+
+/// The probabilities of the eight cells whose values are the bytes of `values`
+/// (little-endian), as `f64` in two vectors of four: what [`widen`] of [`lookup8`]
+/// gives, from `wide` ([`P_WIDE`]).
+///
+/// With [`octet`]'s one load, this made the whole pass 0.95 of its CPU on intel and
+/// 0.92 on fr-clinic against [`lookup8`] and [`widen`] on eight byte loads (the same
+/// particle set passed in turn with each, at update 700): a scalar `f64` goes into
+/// its lane with fewer shuffles than an `f32`, and no widening follows. Either change
+/// alone gave 0.99–1.00.
+///
+/// # Safety
+/// As [`lookup8`].
 #[inline(always)]
-fn octet(half: &[LogOdds], k: usize) -> u64 {
-    let bytes: [LogOdds; 8] = std::array::from_fn(|j| half[8 * k + j]);
-    u64::from_le_bytes(bytes.map(|b| b as u8))
+unsafe fn lookup8_pd(values: u64, wide: &[f64; 256]) -> (__m256d, __m256d) {
+    let p = |j: u32| wide[(values >> (8 * j)) as u8 as usize];
+    // SAFETY: the caller guarantees the features.
+    unsafe {
+        (
+            _mm256_setr_pd(p(0), p(1), p(2), p(3)),
+            _mm256_setr_pd(p(4), p(5), p(6), p(7)),
+        )
+    }
+}
+
+/// The cells `8k..8k + 8` of a half row, as the bytes of a `u64`, in one load.
+///
+/// Through a vector register: read as bytes, the compiler made it eight byte loads,
+/// beside the eight table loads of each octet (figures at [`lookup8_pd`]).
+///
+/// # Safety
+/// As [`lookup8`].
+#[inline(always)]
+unsafe fn octet(half: &[LogOdds; 32], k: usize) -> u64 {
+    let bytes = &half[8 * k..8 * k + 8];
+    // SAFETY: the caller guarantees the features; `bytes` is 8 bytes, read as one
+    // unaligned 8-byte load.
+    unsafe { _mm_cvtsi128_si64(_mm_loadl_epi64(bytes.as_ptr().cast())) as u64 }
 }
 
 /// The lower and upper four lanes of `v`, as `f64`.
@@ -179,6 +215,7 @@ unsafe fn weigh_row(
     on_reference: f64,
     half_missing: f64,
     table: &[f32; 256],
+    wide: &[f64; 256],
     found: &mut Found,
 ) {
     // SAFETY: the caller guarantees the features; the stores are bounded as stated at
@@ -192,7 +229,7 @@ unsafe fn weigh_row(
         let tolerance = _mm256_set1_ps(OBSERVED_TOLERANCE);
         let sign = _mm256_set1_ps(-0.0);
         for h in 0..2 {
-            let reference_half = &reference_row[32 * h..32 * h + 32];
+            let reference_half = &reference_row.as_chunks::<32>().0[h];
             // Spelled out, not `array::from_fn`: its closure would not inherit the
             // target features.
             let reference_p = [
@@ -205,30 +242,34 @@ unsafe fn weigh_row(
             // the reference's values needs no look-up: on intel most differing rows
             // differ in a few cells.
             let pure_octets = (pure >> (32 * h)) as u32;
+            let reference_wide = [
+                widen(reference_p[0]),
+                widen(reference_p[1]),
+                widen(reference_p[2]),
+                widen(reference_p[3]),
+            ];
             let mut sums = [_mm256_setzero_pd(); 8];
             for (&(tile, weight), &e) in others.iter().zip(equal) {
                 if e == u64::MAX {
                     continue;
                 }
                 let equal_octets = (e >> (32 * h)) as u32;
-                let half = &tile.cells().as_chunks::<ROW>().0[row][32 * h..32 * h + 32];
+                let half = &tile.cells().as_chunks::<ROW>().0[row].as_chunks::<32>().0[h];
                 let w = _mm256_set1_pd(weight);
                 for k in 0..4 {
                     if (pure_octets >> (8 * k)) as u8 == u8::MAX {
                         continue;
                     }
-                    let p = if (equal_octets >> (8 * k)) as u8 == u8::MAX {
-                        reference_p[k]
+                    let (low, high) = if (equal_octets >> (8 * k)) as u8 == u8::MAX {
+                        reference_wide[k]
                     } else {
-                        lookup8(octet(half, k), table)
+                        lookup8_pd(octet(half, k), wide)
                     };
-                    let (low, high) = widen(p);
                     sums[2 * k] = _mm256_fmadd_pd(w, low, sums[2 * k]);
                     sums[2 * k + 1] = _mm256_fmadd_pd(w, high, sums[2 * k + 1]);
                 }
             }
-            for (k, r) in reference_p.into_iter().enumerate() {
-                let (low, high) = widen(r);
+            for (k, (r, (low, high))) in reference_p.into_iter().zip(reference_wide).enumerate() {
                 let p_low =
                     _mm256_add_pd(_mm256_fmadd_pd(w_reference, low, sums[2 * k]), half_missing);
                 let p_high = _mm256_add_pd(
@@ -318,6 +359,7 @@ unsafe fn weigh_avx2(
     let (reference_rows, _) = reference.cells().as_chunks::<ROW>();
     let half_missing = weights.half_missing();
     let table = p_occupied_table();
+    let wide = &*P_WIDE;
     equal.clear();
     equal.resize(others.len(), 0);
     for (row, reference_row) in reference_rows.iter().enumerate() {
@@ -352,6 +394,7 @@ unsafe fn weigh_avx2(
                 on_reference,
                 half_missing,
                 table,
+                wide,
                 found,
             )
         };

@@ -23,8 +23,9 @@
 //!
 //! `cargo bench -p emslam-slam --bench measure -- [LOG ...] [--updates N] [--stateless]
 //! [--check K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
-//! else `../shared/data` from the repository root), and a missing log is reported and
-//! skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in scenario of the simulator
+//! else `../shared/data` from the repository root), a bare name such as `aces` or
+//! `fr-clinic` stands for the one CARMEN log in that folder of it, and a missing log
+//! is reported and skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in scenario of the simulator
 //! instead (`loop`, `rooms`, `branches`; the path driven LAPS times), which needs no
 //! data: in `sim:loop:2` the second lap adds no area, so it shows what the cost does
 //! while the map stops growing.
@@ -258,6 +259,26 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
     }
 }
 
+/// The log a bare name stands for: the one CARMEN log (`*.clf`, `*.clf.gz`,
+/// `*.clf.bz2`) in that folder of the shared data (`intel`, `fr-clinic`), unless the
+/// name is itself a path.
+fn log_named(name: &Path) -> Option<PathBuf> {
+    if name.exists() || name.components().count() != 1 {
+        return None;
+    }
+    let mut logs = std::fs::read_dir(data_dir().join(name))
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let n = p.to_string_lossy();
+            [".clf", ".clf.gz", ".clf.bz2"]
+                .iter()
+                .any(|x| n.ends_with(x))
+        });
+    let log = logs.next()?;
+    logs.next().is_none().then_some(log)
+}
+
 fn main() {
     let mut logs = Vec::new();
     let mut options = Options {
@@ -305,6 +326,12 @@ fn main() {
                     BUILTIN_WORLDS.join(", ")
                 ),
             }
+        } else if let Some(log) = log_named(log) {
+            let name = log.file_name().map_or_else(
+                || log.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            run(&name, &log_readings(&log), &options);
         } else if log.exists() {
             let name = log.file_name().map_or_else(
                 || log.display().to_string(),

@@ -25,9 +25,9 @@
 //! [--check K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
 //! else `../shared/data` from the repository root), a bare name such as `aces` or
 //! `fr-clinic` stands for the one CARMEN log in that folder of it, and a missing log
-//! is reported and skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in scenario of the simulator
-//! instead (`loop`, `rooms`, `branches`; the path driven LAPS times), which needs no
-//! data: in `sim:loop:2` the second lap adds no area, so it shows what the cost does
+//! is reported and skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in scenario of
+//! the simulator instead (`loop`, `rooms`, `branches`; the path driven LAPS times),
+//! which needs no data: in `sim:loop:2` the second lap adds no area, so it shows what the cost does
 //! while the map stops growing.
 
 use std::path::{Path, PathBuf};
@@ -326,18 +326,15 @@ fn main() {
                     BUILTIN_WORLDS.join(", ")
                 ),
             }
-        } else if let Some(log) = log_named(log) {
+            continue;
+        }
+        let log = log_named(log).unwrap_or_else(|| log.clone());
+        if log.exists() {
             let name = log.file_name().map_or_else(
                 || log.display().to_string(),
                 |n| n.to_string_lossy().into_owned(),
             );
             run(&name, &log_readings(&log), &options);
-        } else if log.exists() {
-            let name = log.file_name().map_or_else(
-                || log.display().to_string(),
-                |n| n.to_string_lossy().into_owned(),
-            );
-            run(&name, &log_readings(log), &options);
         } else {
             println!("skipped: no log at {}", log.display());
         }

@@ -82,7 +82,9 @@ pub(super) fn weigh(
 
 /// The probabilities of the eight cells whose values are the bytes of `values`
 /// (little-endian), from `table` ([`p_occupied_table`], asked for once per index:
-/// asked for here, its check of being initialised sat on every look-up's path).
+/// asked for here, its check of being initialised sat on every look-up's path): the
+/// reference's octets, whose `f32` values the weighed cells are compared with (the
+/// other tiles' go through [`lookup8_pd`]).
 ///
 /// Eight scalar loads put into a vector: on the AMD EPYC (Zen 3) these figures were
 /// taken on, 0.23 ns per cell in a loop of look-ups and adds, against 0.44–0.67 ns

@@ -21,8 +21,11 @@
 //! that waits for a core does not accumulate CPU time, so the ratio stays meaningful
 //! when other work runs beside it.
 //!
+//! `--repeat N:K` instead stops after update N and times K passes of the expected map
+//! on its particles, the figure to compare two builds of the pass with (run in turn).
+//!
 //! `cargo bench -p emslam-slam --bench measure -- [LOG ...] [--updates N] [--stateless]
-//! [--check K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
+//! [--check K] [--repeat N:K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
 //! else `../shared/data` from the repository root), a bare name such as `aces` or
 //! `fr-clinic` stands for the one CARMEN log in that folder of it, and a missing log
 //! is reported and skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in scenario of
@@ -33,7 +36,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use emslam_core::expected::expected_map_dense;
+use emslam_core::expected::{expected_map_dense, expected_map_summary};
 use emslam_core::information::EntropyRegion;
 use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 use emslam_io::carmen::{ReadOptions, read_log};
@@ -84,6 +87,8 @@ struct Options {
     max_updates: usize,
     stateless: bool,
     check_every: usize,
+    /// `--repeat N:K`: after update N, K expected-map passes on its particles.
+    repeat: Option<(usize, usize)>,
 }
 
 /// One laser reading to map: odometry, where the laser sits, the scan.
@@ -191,6 +196,12 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
             worst_relative.1 = worst_relative.1.max(rel(m.emmi, dense.mean_information));
             checks += 1;
         }
+        if let Some((at, passes)) = options.repeat
+            && samples.len() == at
+        {
+            repeat_pass(name, at, passes, session.filter().particles());
+            return;
+        }
         if samples.len() >= options.max_updates {
             break;
         }
@@ -259,6 +270,34 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
     }
 }
 
+/// `passes` expected-map passes ([`expected_map_summary`], what the measures spend
+/// most of their time in) on the particles after update `at`, timed one by one.
+///
+/// The mapping is deterministic, so two builds of the bench (two commits, say) reach
+/// the same particles, and their passes on them compare the pass alone: the whole
+/// run's ratio moves with the hour by more than a few per cent.
+fn repeat_pass(name: &str, at: usize, passes: usize, particles: &[emslam_slam::Particle]) {
+    let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
+    let raw: Vec<f64> = particles.iter().map(|p| p.log_weight.exp()).collect();
+    let mut ms = Vec::with_capacity(passes);
+    let mut summary = None;
+    for _ in 0..passes {
+        let c = process_cpu_ns();
+        summary = Some(expected_map_summary(&grids, &raw).expect("measurable particles"));
+        ms.push((process_cpu_ns() - c) as f64 * 1e-6);
+    }
+    let spread = |f: fn(f64, f64) -> f64| ms.iter().copied().reduce(f).unwrap_or(f64::NAN);
+    println!(
+        "{name}: expected-map pass on update {at}'s particles, {passes} passes, {} kernel: \
+         {:.3} ms of CPU per pass median ({:.3}–{:.3}); EMI {:.6} bits",
+        emslam_core::expected::kernel_build(),
+        median(&ms),
+        spread(f64::min),
+        spread(f64::max),
+        summary.map_or(f64::NAN, |s| s.information.information_bits),
+    );
+}
+
 /// The log a bare name stands for: the one CARMEN log (`*.clf`, `*.clf.gz`,
 /// `*.clf.bz2`) in that folder of the shared data (`intel`, `fr-clinic`), unless the
 /// name is itself a path.
@@ -285,6 +324,7 @@ fn main() {
         max_updates: usize::MAX,
         stateless: false,
         check_every: 0,
+        repeat: None,
     };
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -302,6 +342,16 @@ fn main() {
                     .expect("--check takes a number")
             }
             "--stateless" => options.stateless = true,
+            "--repeat" => {
+                options.repeat = args
+                    .next()
+                    .and_then(|r| {
+                        let (at, passes) = r.split_once(':')?;
+                        Some((at.parse().ok()?, passes.parse().ok()?))
+                    })
+                    .filter(|&(at, passes)| at > 0 && passes > 0);
+                assert!(options.repeat.is_some(), "--repeat takes N:K, both above 0");
+            }
             // cargo bench passes --bench to every bench binary.
             "--bench" => {}
             other => logs.push(PathBuf::from(other)),

@@ -108,10 +108,11 @@ static P_WIDE: LazyLock<[f64; 256]> = LazyLock::new(|| p_occupied_table().map(f6
 /// gives, from `wide` ([`P_WIDE`]).
 ///
 /// With [`octet`]'s one load, this made the whole pass 0.95 of its CPU on intel and
-/// 0.92 on fr-clinic against [`lookup8`] and [`widen`] on eight byte loads (the same
-/// particle set passed in turn with each, at update 700): a scalar `f64` goes into
-/// its lane with fewer shuffles than an `f32`, and no widening follows. Either change
-/// alone gave 0.99–1.00.
+/// 0.92 on fr-clinic against [`lookup8`] and [`widen`] on eight byte loads (one
+/// particle set, at update 700, passed with each in turn inside one process; the
+/// fastest of many passes of two builds run in turn, the measure bench's `--repeat`:
+/// 0.96 and 0.97–1.00): a scalar `f64` goes into its lane with fewer shuffles than an
+/// `f32`, and no widening follows. Either change alone gave 0.99–1.00.
 ///
 /// # Safety
 /// As [`lookup8`].

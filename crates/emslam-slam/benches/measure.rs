@@ -22,7 +22,8 @@
 //! when other work runs beside it.
 //!
 //! `--repeat N:K` instead stops after update N and times K passes of the expected map
-//! on its particles, the figure to compare two builds of the pass with (run in turn).
+//! on its particles with each build of the pass the processor runs, in turn: the
+//! figures to compare builds with (and, run in turn, two commits' passes).
 //!
 //! `cargo bench -p emslam-slam --bench measure -- [LOG ...] [--updates N] [--stateless]
 //! [--check K] [--repeat N:K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
@@ -36,7 +37,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use emslam_core::expected::{expected_map_dense, expected_map_summary};
+use emslam_core::expected::{Kernel, expected_map_dense, expected_map_summary_with};
 use emslam_core::information::EntropyRegion;
 use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 use emslam_io::carmen::{ReadOptions, read_log};
@@ -270,32 +271,54 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
     }
 }
 
-/// `passes` expected-map passes ([`expected_map_summary`], what the measures spend
-/// most of their time in) on the particles after update `at`, timed one by one.
+/// `passes` expected-map passes ([`expected_map_summary_with`], what the measures
+/// spend most of their time in) on the particles after update `at` with every build
+/// of the pass the processor runs, the builds taking turns pass by pass (so that the
+/// machine's drift falls on all of them alike), each pass timed on its own.
 ///
-/// The mapping is deterministic, so two builds of the bench (two commits, say) reach
-/// the same particles, and their passes on them compare the pass alone: the whole
-/// run's ratio moves with the hour by more than a few per cent.
+/// The mapping is deterministic, so two builds of the bench (two commits, say) also
+/// reach the same particles and can be compared on them, run in turn.
 fn repeat_pass(name: &str, at: usize, passes: usize, particles: &[emslam_slam::Particle]) {
     let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
     let raw: Vec<f64> = particles.iter().map(|p| p.log_weight.exp()).collect();
-    let mut ms = Vec::with_capacity(passes);
-    let mut summary = None;
-    for _ in 0..passes {
-        let c = process_cpu_ns();
-        summary = Some(expected_map_summary(&grids, &raw).expect("measurable particles"));
-        ms.push((process_cpu_ns() - c) as f64 * 1e-6);
+    let kernels = Kernel::available();
+    let mut ms = vec![Vec::with_capacity(passes); kernels.len()];
+    let mut emi = None;
+    for pass in 0..passes {
+        for turn in 0..kernels.len() {
+            // Each build follows each other in turn, not always the same one.
+            let k = (pass + turn) % kernels.len();
+            let c = process_cpu_ns();
+            let summary =
+                expected_map_summary_with(kernels[k], &grids, &raw).expect("measurable particles");
+            ms[k].push((process_cpu_ns() - c) as f64 * 1e-6);
+            let bits = summary.information.information_bits.to_bits();
+            assert_eq!(*emi.get_or_insert(bits), bits, "the builds disagree");
+        }
     }
-    let spread = |f: fn(f64, f64) -> f64| ms.iter().copied().reduce(f).unwrap_or(f64::NAN);
+    let chosen = Kernel::chosen();
+    let chosen_ms = kernels
+        .iter()
+        .position(|&k| k == chosen)
+        .map_or(f64::NAN, |i| median(&ms[i]));
     println!(
-        "{name}: expected-map pass on update {at}'s particles, {passes} passes, {} kernel: \
-         {:.3} ms of CPU per pass median ({:.3}–{:.3}); EMI {:.6} bits",
-        emslam_core::expected::kernel_build(),
-        median(&ms),
-        spread(f64::min),
-        spread(f64::max),
-        summary.map_or(f64::NAN, |s| s.information.information_bits),
+        "{name}: expected-map passes on update {at}'s particles, {passes} per build, in turn \
+         (EMI {:.6} bits from every build, bit for bit):",
+        f64::from_bits(emi.unwrap_or(0))
     );
+    for (kernel, ms) in kernels.iter().zip(&ms) {
+        let (fastest, slowest) = ms.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &m| {
+            (lo.min(m), hi.max(m))
+        });
+        println!(
+            "  {:>12}: {:.3} ms of CPU per pass median ({fastest:.3}–{slowest:.3}), \
+             {:.3} times the {}'s",
+            kernel.name(),
+            median(ms),
+            median(ms) / chosen_ms,
+            chosen.name()
+        );
+    }
 }
 
 /// The log a bare name stands for: the one CARMEN log (`*.clf`, `*.clf.gz`,

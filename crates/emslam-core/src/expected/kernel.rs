@@ -186,10 +186,10 @@ pub(super) fn prefetch_rows_ahead(tile: &Tile, row: usize) {
     }
 }
 
-/// Asks for the first rows of an index's tiles, to be weighed next by a vector build
-/// (the portable one, the reference, asks for nothing).
-pub(super) fn prefetch_start(groups: &[(&Tile, f64)]) {
-    if Build::chosen() == Build::Portable {
+/// Asks for the first rows of an index's tiles, to be weighed next by `build` if it
+/// is a vector build (the portable one, the reference, asks for nothing).
+pub(super) fn prefetch_start(groups: &[(&Tile, f64)], build: Build) {
+    if build == Build::Portable {
         return;
     }
     for &(tile, _) in groups {
@@ -298,7 +298,8 @@ fn table_is_exact(total: f64) -> bool {
 
 /// The expected map over one tile index (the distinct tiles found there, each with the
 /// summed weight of its holders, in group order), measured as it is computed and, if
-/// `out` is given, stored there.
+/// `out` is given, stored there, with the weighing of `build` (which the processor
+/// must run), or the portable one where a stored map is to be filled.
 ///
 /// Its cost follows how much the tiles disagree, not the tile's size:
 ///
@@ -316,16 +317,6 @@ fn table_is_exact(total: f64) -> bool {
 /// the pending cells in the order of [`Found::pending`]), so the result does not
 /// depend on who runs it or on the build.
 pub(super) fn expected_tile(
-    groups: &[(&Tile, f64)],
-    out: Option<&mut [f32; TILE_CELLS]>,
-    scratch: &mut Scratch,
-) -> TileOutcome {
-    expected_tile_with(Build::chosen(), groups, out, scratch)
-}
-
-/// [`expected_tile`] with the weighing of `build` (which the processor must run), or
-/// the portable one where a stored map is to be filled.
-fn expected_tile_with(
     build: Build,
     groups: &[(&Tile, f64)],
     out: Option<&mut [f32; TILE_CELLS]>,
@@ -592,7 +583,7 @@ pub(super) fn expected_tile_by(
 ) -> TileOutcome {
     if build == Build::Portable {
         let mut out = Box::new([0.0f32; TILE_CELLS]);
-        return expected_tile_with(build, groups, Some(&mut out), scratch);
+        return expected_tile(build, groups, Some(&mut out), scratch);
     }
-    expected_tile_with(build, groups, None, scratch)
+    expected_tile(build, groups, None, scratch)
 }

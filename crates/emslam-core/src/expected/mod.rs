@@ -82,9 +82,7 @@ mod avx2;
 mod avx512;
 mod kernel;
 
-#[cfg(test)]
-use kernel::Build;
-use kernel::{Scratch, TileOutcome, expected_tile};
+use kernel::{Build, Scratch, TileOutcome, expected_tile};
 
 use crate::OccupancyGrid;
 use crate::grid::CellRect;
@@ -99,7 +97,8 @@ use crate::information::{CellSums, EntropyRegion, GridInformation, information_o
 /// The fastest build the processor runs is chosen, unless the environment variable
 /// `EMSLAM_KERNEL` names another it runs (read once, at the first expected map), to
 /// compare builds or to check that they agree; a name the processor cannot run is
-/// ignored, and this function says what runs.
+/// ignored, and this function says what runs. [`expected_map_summary_with`] runs a
+/// given [`Kernel`] instead, to time the builds against each other in one process.
 ///
 /// # Example
 /// ```
@@ -107,7 +106,7 @@ use crate::information::{CellSums, EntropyRegion, GridInformation, information_o
 /// assert!(["avx512-vbmi", "avx2", "portable"].contains(&build));
 /// ```
 pub fn kernel_build() -> &'static str {
-    kernel::Build::chosen().name()
+    Build::chosen().name()
 }
 
 /// Why a set of weights cannot be normalised into a probability distribution.
@@ -524,6 +523,7 @@ fn run_jobs(
     stats: ExpectedMapStats,
     resolution: f64,
     materialize: bool,
+    build: Build,
 ) -> (Vec<(TileIndex, EmTile)>, ExpectedMapSummary) {
     // A few pieces per thread, each run in order, so that each index can ask for the
     // next one's tiles while it is weighed; a few pieces balance the indices'
@@ -538,10 +538,10 @@ fn run_jobs(
                 // (0.95 of the measures' CPU on fr-clinic, whose tiles come from
                 // memory; 0.985 on intel).
                 if let Some(next) = chunk.get(i + 1) {
-                    kernel::prefetch_start(&next.groups);
+                    kernel::prefetch_start(&next.groups, build);
                 }
                 let mut out = materialize.then(zeroed_tile);
-                let outcome = expected_tile(&job.groups, out.as_deref_mut(), &mut scratch);
+                let outcome = expected_tile(build, &job.groups, out.as_deref_mut(), &mut scratch);
                 (out, outcome)
             })
         })
@@ -605,7 +605,7 @@ pub fn expected_map_with_summary(
     let w = check_inputs(grids, weights)?;
     let resolution = grids[0].resolution();
     let (jobs, stats) = tile_jobs(grids, &w);
-    let (tiles, summary) = run_jobs(&jobs, stats, resolution, true);
+    let (tiles, summary) = run_jobs(&jobs, stats, resolution, true, Build::chosen());
     let em = ExpectedMap {
         resolution,
         tiles: tiles.into_iter().collect(),
@@ -638,9 +638,60 @@ pub fn expected_map_summary(
     grids: &[&OccupancyGrid],
     weights: &[f64],
 ) -> Result<ExpectedMapSummary, ExpectedMapError> {
+    expected_map_summary_with(Kernel::chosen(), grids, weights)
+}
+
+/// A build of the expected-map pass that this processor runs (see [`kernel_build`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Kernel(Build);
+
+impl Kernel {
+    /// Every build this processor runs, the portable one first and the fastest last.
+    pub fn available() -> Vec<Kernel> {
+        Build::available().into_iter().map(Kernel).collect()
+    }
+
+    /// The build the pass runs by default ([`kernel_build`] names it).
+    pub fn chosen() -> Kernel {
+        Kernel(Build::chosen())
+    }
+
+    /// Its name, as [`kernel_build`] gives it and `EMSLAM_KERNEL` takes it.
+    pub fn name(self) -> &'static str {
+        self.0.name()
+    }
+}
+
+/// [`expected_map_summary`] through the weighing of `kernel` rather than the chosen
+/// one: the same figures, bit for bit, at that build's speed, so that the builds can be
+/// timed against each other on the same particles in one process.
+///
+/// # Example
+/// ```
+/// use emslam_core::OccupancyGrid;
+/// use emslam_core::expected::{Kernel, expected_map_summary_with};
+/// use emslam_core::grid::tiles::CellIndex;
+/// let mut a = OccupancyGrid::new(0.05);
+/// a.set_log_odds(CellIndex { x: 0, y: 0 }, 90);
+/// let mut b = a.clone();
+/// b.set_log_odds(CellIndex { x: 1, y: 0 }, -90);
+/// let bits: Vec<u64> = Kernel::available()
+///     .into_iter()
+///     .map(|k| {
+///         let s = expected_map_summary_with(k, &[&a, &b], &[1.0, 3.0]).unwrap();
+///         s.information.information_bits.to_bits()
+///     })
+///     .collect();
+/// assert!(bits.iter().all(|&b| b == bits[0]));
+/// ```
+pub fn expected_map_summary_with(
+    kernel: Kernel,
+    grids: &[&OccupancyGrid],
+    weights: &[f64],
+) -> Result<ExpectedMapSummary, ExpectedMapError> {
     let w = check_inputs(grids, weights)?;
     let (jobs, stats) = tile_jobs(grids, &w);
-    Ok(run_jobs(&jobs, stats, grids[0].resolution(), false).1)
+    Ok(run_jobs(&jobs, stats, grids[0].resolution(), false, kernel.0).1)
 }
 
 /// The expected map by the textbook loop: for every particle, for every cell of the
@@ -948,7 +999,7 @@ mod tests {
                         portable.particle_information_bits.to_bits()
                     );
                 }
-                let dispatched = expected_tile(&job.groups, None, &mut scratch);
+                let dispatched = expected_tile(Build::chosen(), &job.groups, None, &mut scratch);
                 assert_eq!(dispatched.em, portable.em);
             }
         }

@@ -26,13 +26,13 @@
 //! figures to compare builds with (and, run in turn, two commits' passes).
 //!
 //! `cargo bench -p emslam-slam --bench measure -- [LOG ...] [--updates N] [--stateless]
-//! [--check K] [--repeat N:K]`; LOG defaults to intel from the shared data folder (`$EMSLAM_DATA`,
-//! else `../shared/data` from the repository root), a bare name such as `aces` or
-//! `fr-clinic` stands for the one CARMEN log in that folder of it, and a missing log
-//! is reported and skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in scenario of
-//! the simulator instead (`loop`, `rooms`, `branches`; the path driven LAPS times),
-//! which needs no data: in `sim:loop:2` the second lap adds no area, so it shows what the cost does
-//! while the map stops growing.
+//! [--check K] [--repeat N:K]`; LOG defaults to intel from the shared data folder
+//! (`$EMSLAM_DATA`, else `../shared/data` from the repository root), a bare name such
+//! as `aces` or `fr-clinic` stands for the one CARMEN log in that folder of it, and a
+//! missing log is reported and skipped. `sim:NAME` or `sim:NAME:LAPS` maps a built-in
+//! scenario of the simulator instead (`loop`, `rooms`, `branches`; the path driven
+//! LAPS times), which needs no data: in `sim:loop:2` the second lap adds no area, so it
+//! shows what the cost does while the map stops growing.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -43,7 +43,7 @@ use emslam_core::{LaserScan, OccupancyGrid, Pose2};
 use emslam_io::carmen::{ReadOptions, read_log};
 use emslam_sim::{BUILTIN_WORLDS, Scenario, simulate};
 use emslam_slam::uncertainty::{Measurer, UncertaintyConfig, measure};
-use emslam_slam::{MappingSession, RbpfConfig};
+use emslam_slam::{MappingSession, Rbpf, RbpfConfig};
 
 /// CPU time of every thread of this process so far, nanoseconds.
 fn process_cpu_ns() -> u64 {
@@ -186,8 +186,7 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
         if options.check_every > 0 && samples.len().is_multiple_of(options.check_every) {
             let particles = session.filter().particles();
             let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
-            let raw: Vec<f64> = particles.iter().map(|p| p.log_weight.exp()).collect();
-            let dense = expected_map_dense(&grids, &raw)
+            let dense = expected_map_dense(&grids, &session.filter().weights())
                 .expect("measurable particles")
                 .information(EntropyRegion::AllocatedTiles);
             let rel = |a: f64, b: f64| ((a - b) / b).abs();
@@ -200,7 +199,7 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
         if let Some((at, passes)) = options.repeat
             && samples.len() == at
         {
-            repeat_pass(name, at, passes, session.filter().particles());
+            repeat_pass(name, at, passes, session.filter());
             return;
         }
         if samples.len() >= options.max_updates {
@@ -278,9 +277,9 @@ fn run(name: &str, readings: &[Reading], options: &Options) {
 ///
 /// The mapping is deterministic, so two builds of the bench (two commits, say) also
 /// reach the same particles and can be compared on them, run in turn.
-fn repeat_pass(name: &str, at: usize, passes: usize, particles: &[emslam_slam::Particle]) {
-    let grids: Vec<&OccupancyGrid> = particles.iter().map(|p| &p.grid).collect();
-    let raw: Vec<f64> = particles.iter().map(|p| p.log_weight.exp()).collect();
+fn repeat_pass(name: &str, at: usize, passes: usize, filter: &Rbpf) {
+    let grids: Vec<&OccupancyGrid> = filter.particles().iter().map(|p| &p.grid).collect();
+    let weights = filter.weights();
     let kernels = Kernel::available();
     let mut ms = vec![Vec::with_capacity(passes); kernels.len()];
     let mut emi = None;
@@ -289,8 +288,8 @@ fn repeat_pass(name: &str, at: usize, passes: usize, particles: &[emslam_slam::P
             // Each build follows each other in turn, not always the same one.
             let k = (pass + turn) % kernels.len();
             let c = process_cpu_ns();
-            let summary =
-                expected_map_summary_with(kernels[k], &grids, &raw).expect("measurable particles");
+            let summary = expected_map_summary_with(kernels[k], &grids, &weights)
+                .expect("measurable particles");
             ms[k].push((process_cpu_ns() - c) as f64 * 1e-6);
             let bits = summary.information.information_bits.to_bits();
             assert_eq!(*emi.get_or_insert(bits), bits, "the builds disagree");
@@ -307,6 +306,7 @@ fn repeat_pass(name: &str, at: usize, passes: usize, particles: &[emslam_slam::P
         f64::from_bits(emi.unwrap_or(0))
     );
     for (kernel, ms) in kernels.iter().zip(&ms) {
+        let median = median(ms);
         let (fastest, slowest) = ms.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &m| {
             (lo.min(m), hi.max(m))
         });
@@ -314,8 +314,8 @@ fn repeat_pass(name: &str, at: usize, passes: usize, particles: &[emslam_slam::P
             "  {:>12}: {:.3} ms of CPU per pass median ({fastest:.3}–{slowest:.3}), \
              {:.3} times the {}'s",
             kernel.name(),
-            median(ms),
-            median(ms) / chosen_ms,
+            median,
+            median / chosen_ms,
             chosen.name()
         );
     }
